@@ -1,0 +1,77 @@
+"""The paper's 1-3-2 Euler angles of the spacecraft attitude.
+
+R = Rx(a1) Rz(a2) Ry(a3) maps body to world (orbital) axes. The body rate is
+omega = B(a) adot with
+
+    B(a) = [[c2 c3, -s3, 0],
+            [-s2,    0,  1],
+            [c2 s3,  c3, 0]],   det B = -cos a2,
+
+singular at a2 = +-90 deg (gimbal lock). End-effector orientations do not use Euler
+angles: their errors use the rotation log map.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import PnmpcError
+
+#: |cos a2| below this is treated as gimbal lock.
+GIMBAL_LOCK_COS = 1e-6
+
+
+def rotation_from_euler132(a: np.ndarray) -> np.ndarray:
+    """R = Rx(a1) Rz(a2) Ry(a3)."""
+    s1, s2, s3 = np.sin(a)
+    c1, c2, c3 = np.cos(a)
+    return np.array(
+        [
+            [c2 * c3, -s2, c2 * s3],
+            [c1 * s2 * c3 + s1 * s3, c1 * c2, c1 * s2 * s3 - s1 * c3],
+            [s1 * s2 * c3 - c1 * s3, s1 * c2, s1 * s2 * s3 + c1 * c3],
+        ]
+    )
+
+
+def euler132_from_rotation(R: np.ndarray) -> np.ndarray:
+    """The angles a with a2 in [-pi/2, pi/2] and a1, a3 in (-pi, pi]."""
+    a2 = np.arcsin(np.clip(-R[0, 1], -1.0, 1.0))
+    a1 = np.arctan2(R[2, 1], R[1, 1])
+    a3 = np.arctan2(R[0, 2], R[0, 0])
+    return np.array([a1, a2, a3])
+
+
+def rate_matrix(a: np.ndarray) -> np.ndarray:
+    """B(a): body angular velocity = B(a) @ adot."""
+    s2, s3 = np.sin(a[1]), np.sin(a[2])
+    c2, c3 = np.cos(a[1]), np.cos(a[2])
+    return np.array([[c2 * c3, -s3, 0.0], [-s2, 0.0, 1.0], [c2 * s3, c3, 0.0]])
+
+
+def inverse_rate_matrix(a: np.ndarray) -> np.ndarray:
+    """B(a)^-1: adot = B^-1 @ omega. Raises at gimbal lock."""
+    s2, s3 = np.sin(a[1]), np.sin(a[2])
+    c2, c3 = np.cos(a[1]), np.cos(a[2])
+    if abs(c2) < GIMBAL_LOCK_COS:
+        raise PnmpcError(f"1-3-2 Euler angles at gimbal lock: a2 = {np.degrees(a[1]):.6f} deg")
+    return np.array(
+        [[c3 / c2, 0.0, s3 / c2], [-s3, 0.0, c3], [s2 * c3 / c2, 1.0, s2 * s3 / c2]]
+    )
+
+
+def inverse_rate_matrix_dot(a: np.ndarray, adot: np.ndarray) -> np.ndarray:
+    """d/dt B(a)^-1 for the Euler rates adot (the attitude rows of Jdot)."""
+    s2, s3 = np.sin(a[1]), np.sin(a[2])
+    c2, c3 = np.cos(a[1]), np.cos(a[2])
+    d2, d3 = adot[1], adot[2]
+    t2 = s2 / c2
+    sec2 = 1.0 / (c2 * c2)
+    # Entries of B^-1 as functions of (a2, a3), differentiated by the chain rule.
+    return np.array(
+        [
+            [c3 * t2 / c2 * d2 - s3 / c2 * d3, 0.0, s3 * t2 / c2 * d2 + c3 / c2 * d3],
+            [-c3 * d3, 0.0, -s3 * d3],
+            [c3 * sec2 * d2 - t2 * s3 * d3, 0.0, s3 * sec2 * d2 + t2 * c3 * d3],
+        ]
+    )

@@ -1,0 +1,82 @@
+"""Cartesian (task-space) dynamics, eqs 2-8 as mended (docs/paper-deviations.md, D3-D5).
+
+With the dynamically consistent inverse (Khatib 1987):
+
+    Lambda = (J M^-1 J^T)^-1            (the paper's G*)
+    Jbar   = M^-1 J^T Lambda             (replaces the singular J* of eq 4)
+    N      = I - Jbar J                  (null-space projector: J N = 0)
+    Gamma  = Jbar^T C Jbar - Lambda Jdot Jbar          (the paper's D*)
+    eta_N  = Lambda (J M^-1 C - Jdot) N nu             (null-space coupling)
+
+and, for tau = J^T F + N^T tau_0,
+
+    Lambda mudd + Gamma mudot + eta_N = F,     Lambdadot - 2 Gamma skew-symmetric.
+
+The null-space torque is tau_0 = -k_N M nu: since N^T M Jbar = 0 it damps only the
+self-motion (a diagonal D_N destabilises the arms, ../shared/calibration.md).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .model import RobotModel, Workspace, coriolis_matrix, mass_matrix, task_kinematics
+
+
+@dataclass
+class TaskDynamics:
+    """Every quantity of one evaluation at (q, nu). Arrays are fresh (safe to keep)."""
+
+    M: np.ndarray
+    C: np.ndarray
+    J: np.ndarray
+    Jdot: np.ndarray
+    Minv: np.ndarray
+    Lambda: np.ndarray
+    Jbar: np.ndarray
+    N: np.ndarray
+    Gamma: np.ndarray
+    eta_N: np.ndarray
+    mu: np.ndarray
+    mudot: np.ndarray
+    v: np.ndarray
+
+    @property
+    def jdot_v(self) -> np.ndarray:
+        return self.Jdot @ self.v
+
+
+def task_dynamics(model: RobotModel, ws: Workspace, q: np.ndarray, v: np.ndarray) -> TaskDynamics:
+    """Evaluate M, C, J, Jdot, Lambda, Jbar, N, Gamma and eta_N at (q, v)."""
+    task_kinematics(model, ws, q, v)
+    J = ws.J.copy()
+    Jdot = ws.Jdot.copy()
+    M = mass_matrix(model, ws, q).copy()
+    C = coriolis_matrix(model, ws, q, v).copy()
+    Minv = pin.computeMinverse(model.pin_model, ws.data, q).copy()
+    JMinv = J @ Minv
+    Lambda = np.linalg.inv(JMinv @ J.T)
+    Lambda = 0.5 * (Lambda + Lambda.T)
+    Jbar = JMinv.T @ Lambda
+    N = np.eye(model.layout.n_v) - Jbar @ J
+    CJbar = C @ Jbar
+    Gamma = Jbar.T @ CJbar - Lambda @ (Jdot @ Jbar)
+    eta_N = Lambda @ ((JMinv @ C - Jdot) @ (N @ v))
+    return TaskDynamics(
+        M=M, C=C, J=J, Jdot=Jdot, Minv=Minv, Lambda=Lambda, Jbar=Jbar, N=N,
+        Gamma=Gamma, eta_N=eta_N, mu=ws.mu.copy(), mudot=ws.mudot.copy(), v=v.copy(),
+    )  # fmt: skip
+
+
+def joint_torque(td: TaskDynamics, F: np.ndarray, null_space_damping: float) -> np.ndarray:
+    """tau = J^T F + N^T tau_0 with tau_0 = -k_N M nu (the task-force-to-torque map)."""
+    tau0 = -null_space_damping * (td.M @ td.v)
+    return td.J.T @ F + td.N.T @ tau0
+
+
+def task_acceleration(td: TaskDynamics, F: np.ndarray) -> np.ndarray:
+    """mudd from Lambda mudd + Gamma mudot + eta_N = F; any N^T tau_0 leaves it unchanged."""
+    return np.linalg.solve(td.Lambda, F - td.Gamma @ td.mudot - td.eta_N)
