@@ -194,9 +194,17 @@ def build_spec(description: RobotDescription, settings: PlantSettings) -> mujoco
         names = [a.name for a in description.arms]
         if c.arm not in names:
             raise PlantError(f"contact.arm: no arm named {c.arm!r} (arms: {', '.join(names)})")
-        payload_geoms = [g for g in spec.geoms if g.parent.name == PAYLOAD_LINK]
-        for g in payload_geoms:
-            g.conaffinity = _CONTACT_BIT
+        # MuJoCo mixes the two geoms' contact parameters (max condim, max friction): set both.
+        contact_params = dict(
+            condim=1 if c.friction == 0.0 else 3,
+            friction=[c.friction, 0.0, 0.0],
+            solref=[c.timeconst_s, c.dampratio],
+        )
+        for g in spec.geoms:
+            if g.parent.name == PAYLOAD_LINK:
+                g.conaffinity = _CONTACT_BIT
+                for k, val in contact_params.items():
+                    setattr(g, k, val)
         ee = spec.body(f"{c.arm}_ee")
         ee.add_geom(
             name="contact_sphere",
@@ -205,10 +213,8 @@ def build_spec(description: RobotDescription, settings: PlantSettings) -> mujoco
             pos=[0.0, 0.0, -c.sphere_radius_m],  # its tip is the end-effector point
             contype=_CONTACT_BIT,
             conaffinity=0,
-            condim=1 if c.friction == 0.0 else 3,
-            friction=[c.friction, 0.005, 0.0001],
-            solref=[c.timeconst_s, c.dampratio],
             mass=0.0,
+            **contact_params,
         )
 
     gear_axes = np.eye(6)
