@@ -12,6 +12,7 @@ free-joint linear velocity, w x y z quaternion) stay inside.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -155,8 +156,10 @@ def _rotation_wxyz(qw: np.ndarray) -> np.ndarray:
     return R.reshape(3, 3)
 
 
-def build_spec(description: RobotDescription, settings: PlantSettings) -> mujoco.MjSpec:
-    """The MuJoCo model of the description, ready to compile."""
+def build_spec(
+    description: RobotDescription, settings: PlantSettings, joint_order: Sequence[str]
+) -> mujoco.MjSpec:
+    """The MuJoCo model of the description, ready to compile; actuators in tau's order."""
     spec = mujoco.MjSpec.from_string(build_urdf(description))
     spec.modelname = "pnmpc_plant"
     spec.option.gravity = [0.0, 0.0, 0.0]
@@ -217,30 +220,26 @@ def build_spec(description: RobotDescription, settings: PlantSettings) -> mujoco
             **contact_params,
         )
 
-    gear_axes = np.eye(6)
-    limits = description.torque_limits()
+    limits = description.torque_limits(joint_order)
     labels = ["fx", "fy", "fz", "tx", "ty", "tz"]
     for k in range(6):
         spec.add_actuator(
             name=f"base_{labels[k]}",
             trntype=mujoco.mjtTrn.mjTRN_SITE,
             target=base_site.name,
-            gear=gear_axes[k],
+            gear=np.eye(6)[k],
             ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE,
             ctrlrange=[-limits[k], limits[k]],
         )
-    i = 6
-    for arm in description.arms:
-        for k in range(arm.dof):
-            spec.add_actuator(
-                name=f"{arm.joint_name(k)}_motor",
-                trntype=mujoco.mjtTrn.mjTRN_JOINT,
-                target=arm.joint_name(k),
-                gear=[1, 0, 0, 0, 0, 0],
-                ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE,
-                ctrlrange=[-limits[i], limits[i]],
-            )
-            i += 1
+    for k, joint in enumerate(joint_order):
+        spec.add_actuator(
+            name=f"{joint}_motor",
+            trntype=mujoco.mjtTrn.mjTRN_JOINT,
+            target=joint,
+            gear=[1, 0, 0, 0, 0, 0],
+            ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE,
+            ctrlrange=[-limits[6 + k], limits[6 + k]],
+        )
     for j in spec.joints:  # the URDF's +-2 pi stops never bind in free flight; keep the dynamics pure
         if j.type == mujoco.mjtJoint.mjJNT_HINGE:
             j.limited = mujoco.mjtLimited.mjLIMITED_FALSE
@@ -250,24 +249,35 @@ def build_spec(description: RobotDescription, settings: PlantSettings) -> mujoco
 class Plant:
     """A fixed-step MuJoCo simulation of the robot. Deterministic for a given noise seed."""
 
-    def __init__(self, description: RobotDescription, settings: PlantSettings | None = None) -> None:
+    def __init__(
+        self,
+        description: RobotDescription,
+        settings: PlantSettings | None = None,
+        *,
+        joint_order: Sequence[str] | None = None,
+    ) -> None:
+        """``joint_order`` is the order of the joints in q, v and tau (``RobotModel.layout``)."""
         self.description = description
         self.settings = settings or PlantSettings()
+        known = description.joint_names()
+        joint_names = list(known if joint_order is None else joint_order)
+        if sorted(joint_names) != sorted(known):
+            raise PlantError(f"joint_order {joint_names} is not a permutation of the description's joints")
+        self.joint_names = tuple(joint_names)
         try:
-            self.model = build_spec(description, self.settings).compile()
+            self.model = build_spec(description, self.settings, joint_names).compile()
         except ValueError as exc:  # MuJoCo's compiler errors
             raise PlantError(f"MuJoCo rejected the model: {exc}") from None
         self.data = mujoco.MjData(self.model)
         m = self.model
         self.n_joints = description.n_joints
-        joint_names = [a.joint_name(k) for a in description.arms for k in range(a.dof)]
         jids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in joint_names]
         self._qadr = np.array([m.jnt_qposadr[j] for j in jids])
         self._dadr = np.array([m.jnt_dofadr[j] for j in jids])
         self._base_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, BASE_LINK)
         self._ee_bodies = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, a.ee_frame) for a in description.arms]
         self._sphere = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_GEOM, "contact_sphere")
-        self.tau_limits = description.torque_limits()
+        self.tau_limits = description.torque_limits(joint_names)
         self._rng = np.random.default_rng(self.settings.noise.seed)
         self.applied_tau = np.zeros(6 + self.n_joints)
         self._forward_done = False

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import re
 import sys
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -208,11 +209,16 @@ class RobotDescription:
                 return a
         raise KeyError(name)
 
-    def torque_limits(self) -> np.ndarray:
-        """Limits on tau in Pinocchio's order: base force (3), base torque (3), joints."""
+    def joint_names(self) -> list[str]:
+        """Every arm joint, in the config's order."""
+        return [a.joint_name(k) for a in self.arms for k in range(a.dof)]
+
+    def torque_limits(self, joint_order: Sequence[str] | None = None) -> np.ndarray:
+        """Limits on tau: base force (3), base torque (3), then the joints in ``joint_order``."""
         sc = self.spacecraft
-        joints = [j.torque_limit_nm for a in self.arms for j in a.joints]
-        return np.array([sc.force_limit_n] * 3 + [sc.torque_limit_nm] * 3 + joints)
+        by_name = {a.joint_name(k): j.torque_limit_nm for a in self.arms for k, j in enumerate(a.joints)}
+        order = self.joint_names() if joint_order is None else joint_order
+        return np.array([sc.force_limit_n] * 3 + [sc.torque_limit_nm] * 3 + [by_name[n] for n in order])
 
 
 def load_robot_description(path: str | Path) -> RobotDescription:

@@ -36,7 +36,8 @@ LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
 class TaskLayout:
     """Index map of q, v and mu; every size comes from the description."""
 
-    arm_names: tuple[str, ...]
+    arm_names: tuple[str, ...]  # in the config's order, which is mu's order
+    joint_names: tuple[str, ...]  # in q's order (after the free flyer)
     n_q: int
     n_v: int
     n_task: int
@@ -65,21 +66,20 @@ class RobotModel:
         self.pin_model.gravity = pin.Motion.Zero()  # free flight: orbital dynamics neglected, as in the paper
         m = self.pin_model
         arm_q, arm_v, arm_task = [], [], []
-        offset = 0
         for i, arm in enumerate(description.arms):
             ids = [m.getJointId(arm.joint_name(k)) for k in range(arm.dof)]
             iq = [m.idx_qs[j] for j in ids]
             iv = [m.idx_vs[j] for j in ids]
-            # Pinocchio orders joints depth-first in URDF order, which is the config's order.
-            # The plant (MuJoCo) and every message rely on that order: check it.
-            if iq != list(range(7 + offset, 7 + offset + arm.dof)) or iv != list(range(6 + offset, 6 + offset + arm.dof)):
-                raise PnmpcError(f"arm {arm.name!r}: joints are not in the config's order in Pinocchio's model")
+            # Pinocchio orders the arms as urdfdom lists the base's children (by name, not
+            # by config order); each arm's joints are one contiguous block either way.
+            if iq != list(range(iq[0], iq[0] + arm.dof)) or iv != list(range(iv[0], iv[0] + arm.dof)):
+                raise PnmpcError(f"arm {arm.name!r}: joints are not contiguous in Pinocchio's model")
             arm_q.append(slice(iq[0], iq[0] + arm.dof))
             arm_v.append(slice(iv[0], iv[0] + arm.dof))
             arm_task.append(slice(6 + 6 * i, 12 + 6 * i))
-            offset += arm.dof
         self.layout = TaskLayout(
             arm_names=tuple(a.name for a in description.arms),
+            joint_names=tuple(m.names[j] for j in range(2, m.njoints)),
             n_q=m.nq,
             n_v=m.nv,
             n_task=description.n_task,
@@ -89,7 +89,7 @@ class RobotModel:
         )
         self.base_frame = m.getFrameId(BASE_LINK)
         self.ee_frames = tuple(m.getFrameId(a.ee_frame) for a in description.arms)
-        self.torque_limits = description.torque_limits()
+        self.torque_limits = description.torque_limits(self.layout.joint_names)
         self.total_mass = float(pin.computeTotalMass(m))
 
     @classmethod

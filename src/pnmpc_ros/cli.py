@@ -84,7 +84,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     out = _prepare_out(Path(args.out), args.overwrite)
     model = RobotModel.from_yaml(args.config)
     plant_settings = load_plant_settings(args.plant_config)
-    plant = Plant(model.description, plant_settings)
+    plant = Plant(model.description, plant_settings, joint_order=model.layout.joint_names)
     q0, v0 = model.initial_state()
     if args.initial_velocity_seed is not None:
         v0 = random_initial_velocity(model.layout.n_v, args.initial_velocity_seed)
