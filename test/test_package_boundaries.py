@@ -1,0 +1,64 @@
+"""Package boundaries: the core is pure math, and the ROS wheels work without a setup file."""
+
+from __future__ import annotations
+
+import ast
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+SRC = Path(__file__).resolve().parents[1] / "src"
+ROS_MODULES = ("rclpy", "rosidl", "rcl_interfaces", "std_msgs", "sensor_msgs", "geometry_msgs", "builtin_interfaces")
+
+
+def _imports(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text())
+    names: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            names.update(a.name.split(".")[0] for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names.add(node.module.split(".")[0])
+    return names
+
+
+def test_pnmpc_core_source_imports_nothing_from_ros() -> None:
+    for path in (SRC / "pnmpc_core").rglob("*.py"):
+        bad = _imports(path) & set(ROS_MODULES)
+        assert not bad, f"{path} imports {bad}"
+
+
+def test_importing_the_core_and_plant_loads_no_ros_module() -> None:
+    code = (
+        "import sys, pkgutil, importlib, pnmpc_core, plant_sim\n"
+        "for pkg in (pnmpc_core, plant_sim):\n"
+        "    for m in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + '.'):\n"
+        "        importlib.import_module(m.name)\n"
+        f"bad = [m for m in sys.modules if m.split('.')[0] in {ROS_MODULES!r}]\n"
+        "print(bad); sys.exit(1 if bad else 0)\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_ros_wheels_work_without_sourcing_a_setup_file(tmp_path) -> None:
+    """In an environment with no ROS variables, importing pnmpc_ros makes the ament index usable."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("AMENT", "ROS_", "RMW_", "COLCON"))}
+    env["ROS_DOMAIN_ID"] = "151"
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    code = (
+        "import pnmpc_ros, os\n"
+        "from ament_index_python.packages import get_package_share_directory\n"
+        "print(get_package_share_directory('sensor_msgs'))\n"
+        "import rclpy\n"
+        "from rclpy.utilities import get_rmw_implementation_identifier\n"
+        "from sensor_msgs.msg import JointState\n"
+        "rclpy.init(); n = rclpy.create_node('env_probe'); n.create_publisher(JointState, 'probe', 1)\n"
+        "print(get_rmw_implementation_identifier()); n.destroy_node(); rclpy.shutdown()\n"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env,
+                       cwd=tmp_path)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    lines = r.stdout.split()
+    assert lines[0].endswith("share/sensor_msgs") and lines[-1] == "rmw_fastrtps_cpp"
