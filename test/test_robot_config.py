@@ -128,3 +128,25 @@ def test_missing_file_and_bad_yaml_name_the_file(tmp_path) -> None:
     bad.write_text("spacecraft: [unclosed\n")
     with pytest.raises(PnmpcError, match=re.escape(str(bad)) + ": not valid YAML"):
         load_robot_description(bad)
+
+
+def _box_inertia_g_m2(mass: float, box: tuple[float, float, float]) -> np.ndarray:
+    x, y, z = box
+    return mass / 12.0 * np.array([y * y + z * z, x * x + z * z, x * x + y * y]) * 1e3
+
+
+def test_table2_inertias_are_uniform_boxes_except_link7_and_the_payload(model: RobotModel) -> None:
+    """docs/paper-deviations.md D1, D2: where Tables 1 and 2 disagree."""
+    d = model.description
+    bodies = [d.spacecraft.body] + [j.link for j in d.arms[0].joints[:6]]
+    for body in bodies:  # Table 2 is Table 1's uniform prisms, to its printed rounding
+        np.testing.assert_allclose(body.inertia_g_m2, _box_inertia_g_m2(body.mass_kg, body.box_m), rtol=0.02)
+    # Link 7: Table 1's 1 x 0.1 x 0.1 m, 3 kg prism would have 252 g m^2; Table 2 prints 1.7.
+    table1_link7 = _box_inertia_g_m2(3.0, (1.0, 0.1, 0.1))
+    assert table1_link7[1] == pytest.approx(252.5) and abs(table1_link7[1] - 1.7) > 100
+    link7 = d.arms[0].joints[6].link  # what we use: a 0.1 m cube of 3 kg
+    np.testing.assert_allclose(link7.inertia_g_m2, _box_inertia_g_m2(3.0, (0.1, 0.1, 0.1)))
+    # Payload: Table 2 prints 830 on every axis; Table 1's prism gives (967, 267, 967).
+    payload = d.payload.body
+    np.testing.assert_allclose(_box_inertia_g_m2(10.0, (0.4, 1.0, 0.4)), [966.7, 266.7, 966.7], atol=0.1)
+    assert payload.inertia_g_m2 == (830.0, 830.0, 830.0)

@@ -13,6 +13,8 @@ angles: their errors use the rotation log map.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .errors import PnmpcError
@@ -23,8 +25,8 @@ GIMBAL_LOCK_COS = 1e-6
 
 def rotation_from_euler132(a: np.ndarray) -> np.ndarray:
     """R = Rx(a1) Rz(a2) Ry(a3)."""
-    s1, s2, s3 = np.sin(a)
-    c1, c2, c3 = np.cos(a)
+    s1, s2, s3 = math.sin(a[0]), math.sin(a[1]), math.sin(a[2])
+    c1, c2, c3 = math.cos(a[0]), math.cos(a[1]), math.cos(a[2])
     return np.array(
         [
             [c2 * c3, -s2, c2 * s3],
@@ -36,35 +38,38 @@ def rotation_from_euler132(a: np.ndarray) -> np.ndarray:
 
 def euler132_from_rotation(R: np.ndarray) -> np.ndarray:
     """The angles a with a2 in [-pi/2, pi/2] and a1, a3 in (-pi, pi]."""
-    a2 = np.arcsin(np.clip(-R[0, 1], -1.0, 1.0))
-    a1 = np.arctan2(R[2, 1], R[1, 1])
-    a3 = np.arctan2(R[0, 2], R[0, 0])
+    a2 = math.asin(min(1.0, max(-1.0, -float(R[0, 1]))))
+    a1 = math.atan2(R[2, 1], R[1, 1])
+    a3 = math.atan2(R[0, 2], R[0, 0])
     return np.array([a1, a2, a3])
 
 
 def rate_matrix(a: np.ndarray) -> np.ndarray:
     """B(a): body angular velocity = B(a) @ adot."""
-    s2, s3 = np.sin(a[1]), np.sin(a[2])
-    c2, c3 = np.cos(a[1]), np.cos(a[2])
+    s2, s3 = math.sin(a[1]), math.sin(a[2])
+    c2, c3 = math.cos(a[1]), math.cos(a[2])
     return np.array([[c2 * c3, -s3, 0.0], [-s2, 0.0, 1.0], [c2 * s3, c3, 0.0]])
+
+
+def _check_gimbal(a2: float, c2: float) -> None:
+    if abs(c2) < GIMBAL_LOCK_COS:
+        raise PnmpcError(f"1-3-2 Euler angles at gimbal lock: a2 = {math.degrees(a2):.6f} deg")
 
 
 def inverse_rate_matrix(a: np.ndarray) -> np.ndarray:
     """B(a)^-1: adot = B^-1 @ omega. Raises at gimbal lock."""
-    s2, s3 = np.sin(a[1]), np.sin(a[2])
-    c2, c3 = np.cos(a[1]), np.cos(a[2])
-    if abs(c2) < GIMBAL_LOCK_COS:
-        raise PnmpcError(f"1-3-2 Euler angles at gimbal lock: a2 = {np.degrees(a[1]):.6f} deg")
-    return np.array(
-        [[c3 / c2, 0.0, s3 / c2], [-s3, 0.0, c3], [s2 * c3 / c2, 1.0, s2 * s3 / c2]]
-    )
+    s2, s3 = math.sin(a[1]), math.sin(a[2])
+    c2, c3 = math.cos(a[1]), math.cos(a[2])
+    _check_gimbal(a[1], c2)
+    return np.array([[c3 / c2, 0.0, s3 / c2], [-s3, 0.0, c3], [s2 * c3 / c2, 1.0, s2 * s3 / c2]])
 
 
 def inverse_rate_matrix_dot(a: np.ndarray, adot: np.ndarray) -> np.ndarray:
     """d/dt B(a)^-1 for the Euler rates adot (the attitude rows of Jdot)."""
-    s2, s3 = np.sin(a[1]), np.sin(a[2])
-    c2, c3 = np.cos(a[1]), np.cos(a[2])
-    d2, d3 = adot[1], adot[2]
+    s2, s3 = math.sin(a[1]), math.sin(a[2])
+    c2, c3 = math.cos(a[1]), math.cos(a[2])
+    _check_gimbal(a[1], c2)
+    d2, d3 = float(adot[1]), float(adot[2])
     t2 = s2 / c2
     sec2 = 1.0 / (c2 * c2)
     # Entries of B^-1 as functions of (a2, a3), differentiated by the chain rule.

@@ -165,19 +165,18 @@ def task_kinematics(model: RobotModel, ws: Workspace, q: np.ndarray, v: np.ndarr
     _check_state(model, q, v)
     m, d, lay = model.pin_model, ws.data, model.layout
     pin.computeJointJacobiansTimeVariation(m, d, q, v)
-    pin.updateFramePlacements(m, d)
+    for fid in model.ee_frames:
+        pin.updateFramePlacement(m, d, fid)
     J, Jdot = ws.J, ws.Jdot
-    J[:6].fill(0.0)
-    Jdot[:6].fill(0.0)
-    R = base_rotation(q)
+    R = d.oMi[1].rotation  # the free flyer's placement: base to world
     omega = v[3:6]
     a = euler.euler132_from_rotation(R)
     Binv = euler.inverse_rate_matrix(a)
-    adot = Binv @ omega
+    # Only the base's diagonal blocks of rows 0-5 are non-zero; they were zeroed at creation.
     J[0:3, 0:3] = R
     J[3:6, 3:6] = Binv
     Jdot[0:3, 0:3] = R @ pin.skew(omega)
-    Jdot[3:6, 3:6] = euler.inverse_rate_matrix_dot(a, adot)
+    Jdot[3:6, 3:6] = euler.inverse_rate_matrix_dot(a, Binv @ omega)
     ws.mu[0:3] = q[0:3]
     ws.mu[3:6] = a
     for i, fid in enumerate(model.ee_frames):
