@@ -38,9 +38,10 @@ def rotation_from_euler132(a: np.ndarray) -> np.ndarray:
 
 def euler132_from_rotation(R: np.ndarray) -> np.ndarray:
     """The angles a with a2 in [-pi/2, pi/2] and a1, a3 in (-pi, pi]."""
-    a2 = math.asin(min(1.0, max(-1.0, -float(R[0, 1]))))
-    a1 = math.atan2(R[2, 1], R[1, 1])
-    a3 = math.atan2(R[0, 2], R[0, 0])
+    r = R.tolist()
+    a2 = math.asin(min(1.0, max(-1.0, -r[0][1])))
+    a1 = math.atan2(r[2][1], r[1][1])
+    a3 = math.atan2(r[0][2], r[0][0])
     return np.array([a1, a2, a3])
 
 
@@ -58,17 +59,19 @@ def _check_gimbal(a2: float, c2: float) -> None:
 
 def inverse_rate_matrix(a: np.ndarray) -> np.ndarray:
     """B(a)^-1: adot = B^-1 @ omega. Raises at gimbal lock."""
-    s2, s3 = math.sin(a[1]), math.sin(a[2])
-    c2, c3 = math.cos(a[1]), math.cos(a[2])
-    _check_gimbal(a[1], c2)
+    a2, a3 = float(a[1]), float(a[2])
+    s2, s3 = math.sin(a2), math.sin(a3)
+    c2, c3 = math.cos(a2), math.cos(a3)
+    _check_gimbal(a2, c2)
     return np.array([[c3 / c2, 0.0, s3 / c2], [-s3, 0.0, c3], [s2 * c3 / c2, 1.0, s2 * s3 / c2]])
 
 
 def inverse_rate_matrix_dot(a: np.ndarray, adot: np.ndarray) -> np.ndarray:
     """d/dt B(a)^-1 for the Euler rates adot (the attitude rows of Jdot)."""
-    s2, s3 = math.sin(a[1]), math.sin(a[2])
-    c2, c3 = math.cos(a[1]), math.cos(a[2])
-    _check_gimbal(a[1], c2)
+    a2, a3 = float(a[1]), float(a[2])
+    s2, s3 = math.sin(a2), math.sin(a3)
+    c2, c3 = math.cos(a2), math.cos(a3)
+    _check_gimbal(a2, c2)
     d2, d3 = float(adot[1]), float(adot[2])
     t2 = s2 / c2
     sec2 = 1.0 / (c2 * c2)

@@ -122,6 +122,7 @@ class Workspace:
     mu: np.ndarray = field(init=False)
     mudot: np.ndarray = field(init=False)
     ee_rotations: np.ndarray = field(init=False)
+    eye_v: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
         lay = self.model.layout
@@ -131,6 +132,8 @@ class Workspace:
         self.mu = np.zeros(lay.n_task)
         self.mudot = np.zeros(lay.n_task)
         self.ee_rotations = np.zeros((len(lay.arm_names), 3, 3))
+        self.eye_v = np.eye(lay.n_v)
+        self.eye_v.flags.writeable = False
 
 
 def _check_state(model: RobotModel, q: np.ndarray, v: np.ndarray | None = None) -> None:
@@ -176,7 +179,7 @@ def task_kinematics(model: RobotModel, ws: Workspace, q: np.ndarray, v: np.ndarr
     J[0:3, 0:3] = R
     J[3:6, 3:6] = Binv
     Jdot[0:3, 0:3] = R @ pin.skew(omega)
-    Jdot[3:6, 3:6] = euler.inverse_rate_matrix_dot(a, Binv @ omega)
+    Jdot[3:6, 3:6] = euler.inverse_rate_matrix_dot(a, Binv.dot(omega))
     ws.mu[0:3] = q[0:3]
     ws.mu[3:6] = a
     for i, fid in enumerate(model.ee_frames):

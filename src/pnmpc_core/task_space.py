@@ -61,7 +61,7 @@ def task_dynamics(model: RobotModel, ws: Workspace, q: np.ndarray, v: np.ndarray
     Lambda = np.linalg.inv(JMinv @ J.T)
     Lambda = 0.5 * (Lambda + Lambda.T)
     Jbar = JMinv.T @ Lambda
-    N = np.eye(model.layout.n_v) - Jbar @ J
+    N = ws.eye_v - Jbar @ J
     CJbar = C @ Jbar
     Gamma = Jbar.T @ CJbar - Lambda @ (Jdot @ Jbar)
     eta_N = Lambda @ ((JMinv @ C - Jdot) @ (N @ v))
