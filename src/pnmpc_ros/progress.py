@@ -16,20 +16,21 @@ class ProgressBar:
         self.width = width
         self.enabled = bool(getattr(self.stream, "isatty", lambda: False)())
         self._start = time.monotonic()
-        self._last = -1.0
+        self._last_draw = 0.0
 
     def update(self, fraction: float) -> None:
         if not self.enabled:
             return
         fraction = min(max(fraction, 0.0), 1.0)
-        if fraction - self._last < 0.005 and fraction < 1.0:
+        now = time.monotonic()
+        if now - self._last_draw < 0.1 and fraction < 1.0:  # redraw at most 10 times a second
             return
-        self._last = fraction
+        self._last_draw = now
         filled = int(round(self.width * fraction))
-        elapsed = time.monotonic() - self._start
-        eta = elapsed * (1.0 - fraction) / fraction if fraction > 0 else float("nan")
+        elapsed = now - self._start
+        eta = f"{elapsed * (1.0 - fraction) / fraction:6.1f}s" if fraction > 0 else "   --"
         bar = "#" * filled + "-" * (self.width - filled)
-        self.stream.write(f"\r{self.label} [{bar}] {100 * fraction:5.1f}%  {elapsed:6.1f}s  eta {eta:6.1f}s")
+        self.stream.write(f"\r{self.label} [{bar}] {100 * fraction:5.1f}%  {elapsed:6.1f}s  eta {eta}")
         self.stream.flush()
 
     def __enter__(self) -> ProgressBar:
