@@ -36,6 +36,7 @@ class TaskDynamics:
     Jdot: np.ndarray
     Minv: np.ndarray
     Lambda: np.ndarray
+    Lambda_inv: np.ndarray
     Jbar: np.ndarray
     N: np.ndarray
     Gamma: np.ndarray
@@ -58,7 +59,8 @@ def task_dynamics(model: RobotModel, ws: Workspace, q: np.ndarray, v: np.ndarray
     C = coriolis_matrix(model, ws, q, v).copy()
     Minv = pin.computeMinverse(model.pin_model, ws.data, q).copy()
     JMinv = J @ Minv
-    Lambda = np.linalg.inv(JMinv @ J.T)
+    Lambda_inv = JMinv @ J.T
+    Lambda = np.linalg.inv(Lambda_inv)
     Lambda = 0.5 * (Lambda + Lambda.T)
     Jbar = JMinv.T @ Lambda
     N = ws.eye_v - Jbar @ J
@@ -66,7 +68,7 @@ def task_dynamics(model: RobotModel, ws: Workspace, q: np.ndarray, v: np.ndarray
     Gamma = Jbar.T @ CJbar - Lambda @ (Jdot @ Jbar)
     eta_N = Lambda @ ((JMinv @ C - Jdot) @ (N @ v))
     return TaskDynamics(
-        M=M, C=C, J=J, Jdot=Jdot, Minv=Minv, Lambda=Lambda, Jbar=Jbar, N=N,
+        M=M, C=C, J=J, Jdot=Jdot, Minv=Minv, Lambda=Lambda, Lambda_inv=Lambda_inv, Jbar=Jbar, N=N,
         Gamma=Gamma, eta_N=eta_N, mu=ws.mu.copy(), mudot=ws.mudot.copy(), v=v.copy(),
     )  # fmt: skip
 

@@ -1,0 +1,469 @@
+"""The passivity-based NMPC of the paper's section 3, as mended (docs/paper-deviations.md).
+
+Per sample k, at the measured (q, nu):
+
+1. Task dynamics Lambda, Gamma, eta_N, J, N (pnmpc_core.task_space) and the error
+   x0 = [e; edot] = [mu - mu_r; mudot - mudot_r] (eq 16).
+2. The terminal input is the passivity-based tracking law (eq 21a, mended sign)
+
+       F_s = Lambda (mudd_r - a_b) + Gamma mudot_r + eta_N - R e - K_d edot,
+
+   with R = omega^2 Lambda0 and K_d = 2 zeta omega Lambda0 (Lambda0: Lambda at the start),
+   and a_b the acceleration bias from the process model (eqs 12, 22c).
+3. Decision variables du_j = F_j - F_s(x_j) (eq 22a), input-blocked. The prediction is the task
+   dynamics linearised at the current state, under F_s plus du:
+
+       Lambda edd = -R e - (K_d + Gamma) edot + du       (the bias cancels in F_s)
+
+   discretised to second order in Ts and condensed: X = Phi x0 + S U.
+4. Cost (eq 13): V(x_Np) + Ts/2 sum (x^T K x + du^T W du), V = 1/2 edot^T Lambda edot + 1/2 e^T R e.
+5. Constraints: joint and base limits at every node through tau = J^T F + N^T tau_0; the
+   passivity constraint (eq 15) w^T z <= -rho z^T z - nu_p w^T w on the first move, where
+   z = edot and w = F - Lambda (mudd_r - a_b) - Gamma mudot_r - eta_N + R e = du_0 - K_d z.
+   F_s (du = 0) satisfies it whenever K_d - nu_p K_d^2 >= rho I, which is checked at start.
+6. One QP (pnmpc_core.qp). Anything but a checked, solved QP falls back to F_s.
+
+Variants (paper section 4): ``pnmpc`` (V and the constraint), ``pnmpc1`` (constraint only),
+``nmpc`` (neither), and ``passivity`` (F_s alone, no QP).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+
+from .errors import PnmpcError
+from .model import RobotModel, task_error
+from .qp import INF, QpResult, SolverSettings, make_solver
+from .reference import Reference, ReferenceSettings
+from .settings import SettingsValueError, load_settings
+from .task_space import TaskDynamics, task_dynamics
+
+Variant = Literal["pnmpc", "pnmpc1", "nmpc", "passivity"]
+VARIANTS: tuple[str, ...] = ("pnmpc", "pnmpc1", "nmpc", "passivity")
+
+
+@dataclass(frozen=True)
+class GainSettings:
+    """The terminal law F_s: R = omega^2 Lambda0, K_d = 2 zeta omega Lambda0; tau_0 = -k_N M nu."""
+
+    omega: float = 20.0
+    zeta: float = 1.0
+    null_space_damping: float = 20.0
+
+    def __post_init__(self) -> None:
+        for name in ("omega", "zeta", "null_space_damping"):
+            if not getattr(self, name) > 0:
+                raise SettingsValueError(name, f"must be positive, got {getattr(self, name)}")
+
+
+@dataclass(frozen=True)
+class WeightSettings:
+    """Cost weights, as multiples of the storage function's own metric.
+
+    K = blockdiag(position * R, velocity * Lambda0) on [e; edot]; W = input * Lambda0^-1 on du.
+    Expressed so, every term is an energy and no axis needs its own unit conversion.
+    """
+
+    position: float = 1.0
+    velocity: float = 1.0
+    input: float = 1e-4
+
+    def __post_init__(self) -> None:
+        for name in ("position", "velocity"):
+            if getattr(self, name) < 0:
+                raise SettingsValueError(name, f"must be >= 0, got {getattr(self, name)}")
+        if not self.input > 0:
+            raise SettingsValueError("input", f"must be positive (W > 0 keeps the QP strictly convex), got {self.input}")
+
+
+@dataclass(frozen=True)
+class PassivitySettings:
+    """Eq 15 on the first move: w^T z <= -rho z^T z - nu_p w^T w."""
+
+    rho: float = 0.0
+    nu_p: float = 0.0
+    cuts: int = 4  # supporting-plane cuts for nu_p > 0 (the ball is approximated from outside)
+
+    def __post_init__(self) -> None:
+        if self.rho < 0 or self.nu_p < 0:
+            raise SettingsValueError("rho" if self.rho < 0 else "nu_p", "passivity indices must be >= 0")
+        if 4.0 * self.rho * self.nu_p > 1.0:
+            raise SettingsValueError("nu_p", f"4 rho nu_p = {4 * self.rho * self.nu_p:.3g} > 1: the constraint is empty")
+        if self.cuts < 1:
+            raise SettingsValueError("cuts", f"must be >= 1, got {self.cuts}")
+
+
+@dataclass(frozen=True)
+class BiasSettings:
+    """Bias correction: a_b = low-pass of d_mudot / Ts (d = y - y_m, eq 12)."""
+
+    enabled: bool = True
+    filter_time_constant_s: float = 0.01
+
+    def __post_init__(self) -> None:
+        if self.filter_time_constant_s < 0:
+            raise SettingsValueError("filter_time_constant_s", "must be >= 0")
+
+
+@dataclass(frozen=True)
+class ControllerSettings:
+    """``config/controller.yaml``."""
+
+    variant: Variant = "pnmpc"
+    sample_time_s: float = 0.002
+    horizon: int = 10
+    blocking: tuple[int, ...] = (1, 3, 6)
+    deadline_s: float = 0.002  # a solve past it falls back to F_s; 0 disables the check
+    gains: GainSettings = field(default_factory=GainSettings)
+    weights: WeightSettings = field(default_factory=WeightSettings)
+    passivity: PassivitySettings = field(default_factory=PassivitySettings)
+    bias: BiasSettings = field(default_factory=BiasSettings)
+    solver: SolverSettings = field(default_factory=SolverSettings)
+    reference: ReferenceSettings = field(default_factory=ReferenceSettings)
+
+    def __post_init__(self) -> None:
+        if not 0 < self.sample_time_s <= 0.1:
+            raise SettingsValueError("sample_time_s", f"must be in (0, 0.1] s, got {self.sample_time_s}")
+        if self.horizon < 1:
+            raise SettingsValueError("horizon", f"must be >= 1, got {self.horizon}")
+        if any(b < 1 for b in self.blocking) or sum(self.blocking) != self.horizon:
+            raise SettingsValueError(
+                "blocking", f"block lengths {list(self.blocking)} must be >= 1 and sum to horizon = {self.horizon}"
+            )
+        if self.deadline_s < 0:
+            raise SettingsValueError("deadline_s", f"must be >= 0, got {self.deadline_s}")
+
+
+def load_controller_settings(path: str | Path) -> ControllerSettings:
+    return load_settings(ControllerSettings, path)
+
+
+def even_blocking(horizon: int, blocks: int = 3) -> tuple[int, ...]:
+    """Blocks growing geometrically (1, 3, 6 for 10): fine early, coarse late."""
+    if horizon <= blocks:
+        return (1,) * horizon
+    w = np.geomspace(1.0, 2.0 ** (blocks - 1), blocks)
+    n = np.maximum(1, np.round(w / w.sum() * horizon).astype(int))
+    n[-1] += horizon - n.sum()
+    return tuple(int(x) for x in n)
+
+
+@dataclass
+class Diagnostics:
+    """Per-sample housekeeping of the controller."""
+
+    t: float = 0.0
+    V: float = 0.0  # storage function at the measured state
+    supply_rate: float = 0.0  # w^T z of the applied input
+    passivity_margin: float = 0.0  # (-rho z^T z - nu_p w^T w) - w^T z: >= 0 when it holds
+    passivity_scale: float = 0.0  # the size of the terms above, for relative checks
+    constraint_imposed: bool = False
+    status: str = ""
+    iterations: int = 0
+    solve_time_s: float = 0.0
+    step_time_s: float = 0.0
+    fallback: bool = False
+    fallback_reason: str = ""
+    saturated: bool = False  # the applied torque was clipped to the actuator limits
+
+
+@dataclass
+class ControlOutput:
+    tau: np.ndarray  # clipped to the actuator limits: what the plant is asked to apply
+    F: np.ndarray  # the task force that tau applies (Jbar^T tau)
+    F_s: np.ndarray
+    e: np.ndarray
+    edot: np.ndarray
+    diagnostics: Diagnostics
+
+
+def _sqrtm_spd(A: np.ndarray) -> np.ndarray:
+    w, V = np.linalg.eigh(A)
+    return (V * np.sqrt(w)) @ V.T
+
+
+class PnmpcController:
+    """One controller instance per robot; ``step`` once per sample."""
+
+    def __init__(self, model: RobotModel, settings: ControllerSettings, reference: Reference) -> None:
+        self.model = model
+        self.settings = settings
+        self.reference = reference
+        self.ws = model.create_workspace()
+        lay = model.layout
+        n = lay.n_task
+        self.n = n
+        q0, v0 = model.initial_state()
+        td0 = task_dynamics(model, self.ws, q0, v0)
+        g = settings.gains
+        self.Lambda0 = td0.Lambda
+        self.R = g.omega**2 * self.Lambda0
+        self.K_d = 2.0 * g.zeta * g.omega * self.Lambda0
+        p = settings.passivity
+        # F_s gives w = -K_d z, so it satisfies eq 15 iff K_d - nu_p K_d^2 - rho I >= 0.
+        slack = np.linalg.eigvalsh(self.K_d - p.nu_p * self.K_d @ self.K_d - p.rho * np.eye(n))[0]
+        if slack < 0:
+            lam = np.linalg.eigvalsh(self.K_d)[0]
+            raise PnmpcError(
+                f"passivity: rho = {p.rho} and nu_p = {p.nu_p} exclude the terminal law F_s itself "
+                f"(need K_d - nu_p K_d^2 >= rho I; smallest eigenvalue of K_d is {lam:.4g})"
+            )
+        self.variant = settings.variant
+        self.imposes_passivity = self.variant in ("pnmpc", "pnmpc1")
+        self.uses_terminal = self.variant == "pnmpc"
+        self.Ts = settings.sample_time_s
+        self.Np = settings.horizon
+        self.blocks = settings.blocking
+        self.node_block = np.repeat(np.arange(len(self.blocks)), self.blocks)  # block used at node j
+        self.nu = n * len(self.blocks)
+        # Variables scaled by Lambda0^1/2 (du = T s): the Hessian's condition drops by orders.
+        self.T_blk = _sqrtm_spd(self.Lambda0)
+        self.Winv_metric = np.linalg.inv(self.Lambda0)
+        self.a_b = np.zeros(n)
+        self.n_limit_rows = self.Np * lay.n_v
+        self.n_cut_rows = p.cuts if p.nu_p > 0 else 1
+        self._qp = None
+        if self.variant != "passivity":
+            H_mask = np.ones((self.nu, self.nu), dtype=bool)
+            A_mask = np.zeros((self.n_cut_rows + self.n_limit_rows, self.nu), dtype=bool)
+            A_mask[: self.n_cut_rows, :n] = True
+            for j in range(self.Np):
+                b = self.node_block[j]
+                A_mask[self.n_cut_rows + j * lay.n_v : self.n_cut_rows + (j + 1) * lay.n_v, : (b + 1) * n] = True
+            self.A_mask = A_mask
+            self._qp = make_solver(H_mask, A_mask, settings.solver)
+        self.last: ControlOutput | None = None
+
+    # ---- pieces, public for tests and benchmarks ---------------------------------------------
+
+    def prediction_matrices(self, td: TaskDynamics) -> tuple[np.ndarray, np.ndarray]:
+        """(Ad, Bd): x_{j+1} = Ad x_j + Bd du_j, the error dynamics under F_s + du."""
+        n, Ts = self.n, self.Ts
+        Li = td.Lambda_inv
+        Ac = np.zeros((2 * n, 2 * n))
+        Ac[:n, n:] = np.eye(n)
+        Ac[n:, :n] = -Li @ self.R
+        Ac[n:, n:] = -Li @ (self.K_d + td.Gamma)
+        Bc = np.zeros((2 * n, n))
+        Bc[n:] = Li
+        Ad = np.eye(2 * n) + Ts * Ac + 0.5 * Ts * Ts * (Ac @ Ac)
+        Bd = Ts * Bc + 0.5 * Ts * Ts * (Ac @ Bc)
+        return Ad, Bd
+
+    def condense(self, Ad: np.ndarray, Bd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Phi (Np+1, 2n, 2n) and S (Np+1, 2n, nu): x_j = Phi_j x0 + S_j U."""
+        n, Np = self.n, self.Np
+        nx = 2 * n
+        Phi = np.empty((Np + 1, nx, nx))
+        S = np.zeros((Np + 1, nx, self.nu))
+        Phi[0] = np.eye(nx)
+        for j in range(Np):
+            Phi[j + 1] = Ad @ Phi[j]
+            b = self.node_block[j]
+            nb = (b + 1) * n  # only blocks 0..b can have acted yet
+            S[j + 1, :, :nb] = Ad @ S[j, :, :nb]
+            S[j + 1, :, b * n : nb] += Bd
+        return Phi, S
+
+    def build_qp(
+        self, td: TaskDynamics, x0: np.ndarray, F_ff: np.ndarray, tau0: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
+        """The QP in the physical variables U = [du_block0, du_block1, ...]: (H, g, A, l, u, parts)."""
+        n, Np, nu = self.n, self.Np, self.nu
+        w = self.settings.weights
+        Ad, Bd = self.prediction_matrices(td)
+        Phi, S = self.condense(Ad, Bd)
+        Sf = S[1:]  # nodes 1..Np
+        xf = Phi[1:] @ x0  # free response
+        Ke, Kv = w.position * self.R, w.velocity * self.Lambda0
+        KS = np.concatenate([Ke @ Sf[:, :n], Kv @ Sf[:, n:]], axis=1)
+        H = self.Ts * np.einsum("jxa,jxb->ab", Sf, KS)
+        g = self.Ts * np.einsum("jxa,jx->a", KS, xf)
+        Wm = w.input * self.Winv_metric
+        counts = np.asarray(self.blocks, dtype=float)
+        for b, c in enumerate(counts):
+            H[b * n : (b + 1) * n, b * n : (b + 1) * n] += self.Ts * c * Wm
+        if self.uses_terminal:
+            SN, xN = S[Np], Phi[Np] @ x0
+            PS = np.concatenate([self.R @ SN[:n], td.Lambda @ SN[n:]], axis=0)
+            H += SN.T @ PS
+            g += PS.T @ xN
+        H = 0.5 * (H + H.T)
+        # Actuator limits at nodes 0..Np-1: tau_j = J^T (F_ff_j - [R K_d] x_j + du_b(j)) + N^T tau0.
+        Kfb = np.concatenate([self.R, self.K_d], axis=1)
+        x_nodes = Phi[:-1] @ x0  # (Np, 2n)
+        Sn = S[:-1]  # (Np, 2n, nu)
+        E = np.zeros((Np, n, nu))
+        for j in range(Np):
+            b = self.node_block[j]
+            E[j, :, b * n : (b + 1) * n] = np.eye(n)
+        JT = td.J.T
+        D = JT @ (E - Kfb @ Sn)  # (Np, n_v, nu)
+        c = (JT @ (F_ff - x_nodes @ Kfb.T).T).T + td.N.T @ tau0  # (Np, n_v)
+        lim = self.model.torque_limits
+        A = np.zeros((self.n_cut_rows + self.n_limit_rows, nu))
+        A[self.n_cut_rows :] = D.reshape(self.n_limit_rows, nu)
+        lo = np.full(A.shape[0], -INF)
+        hi = np.full(A.shape[0], INF)
+        lo[self.n_cut_rows :] = (-lim - c).ravel()
+        hi[self.n_cut_rows :] = (lim - c).ravel()
+        return H, g, A, lo, hi, {"Phi": Phi, "S": S}
+
+    # ---- the sample -------------------------------------------------------------------------
+
+    def update_bias(self, d: np.ndarray | None) -> None:
+        """Fold one bias sample d = y - y_m (2 n_task) into the acceleration-bias estimate."""
+        b = self.settings.bias
+        if d is None or not b.enabled:
+            return
+        d = np.asarray(d, dtype=float)
+        if d.shape != (2 * self.n,) or not np.all(np.isfinite(d)):
+            raise PnmpcError(f"bias d must be {2 * self.n} finite values, got shape {d.shape}")
+        sample = d[self.n :] / self.Ts
+        alpha = self.Ts / (b.filter_time_constant_s + self.Ts)
+        self.a_b += alpha * (sample - self.a_b)
+
+    def step(self, t: float, q: np.ndarray, v: np.ndarray, d: np.ndarray | None = None) -> ControlOutput:
+        t_start = time.perf_counter()
+        self.update_bias(d)
+        n, lay = self.n, self.model.layout
+        td = task_dynamics(self.model, self.ws, q, v)
+        times = t + self.Ts * np.arange(self.Np + 1)
+        mu_r, mud_r, mudd_r = self.reference.sample(times)
+        e = task_error(lay, td.mu, mu_r[0])
+        edot = td.mudot - mud_r[0]
+        x0 = np.concatenate([e, edot])
+        # Feed-forward of F_s along the horizon (Gamma, eta_N frozen at the current state).
+        F_ff = (mudd_r[: self.Np] - self.a_b) @ td.Lambda + mud_r[: self.Np] @ td.Gamma.T + td.eta_N
+        F_s = F_ff[0] - self.R @ e - self.K_d @ edot
+        tau0 = -self.settings.gains.null_space_damping * (td.M @ td.v)
+        diag = Diagnostics(t=t, constraint_imposed=self.imposes_passivity)
+        diag.V = float(0.5 * edot @ td.Lambda @ edot + 0.5 * e @ self.R @ e)
+        du0 = np.zeros(n)
+        if self._qp is not None:
+            du0, res, reason = self._solve(td, x0, edot, F_ff, tau0)
+            diag.status, diag.iterations, diag.solve_time_s = res.status, res.iterations, res.solve_time_s
+            if reason:
+                diag.fallback, diag.fallback_reason = True, reason
+                du0 = np.zeros(n)
+        else:
+            diag.status = "passivity law"
+        F_cmd = F_s + du0
+        tau = td.J.T @ F_cmd + td.N.T @ tau0
+        lim = self.model.torque_limits
+        tau_applied = np.clip(tau, -lim, lim)
+        diag.saturated = bool(np.any(tau_applied != tau))
+        F_applied = td.Jbar.T @ tau_applied  # Jbar^T N^T = 0: the task force that reaches the task
+        w_vec = F_applied - F_s + (-self.K_d @ edot)  # w = du - K_d z, du = F - F_s
+        p = self.settings.passivity
+        zz = float(edot @ edot)
+        wz = float(w_vec @ edot)
+        ww = float(w_vec @ w_vec)
+        diag.supply_rate = wz
+        diag.passivity_margin = (-p.rho * zz - p.nu_p * ww) - wz
+        diag.passivity_scale = math.sqrt(zz * ww) + p.rho * zz + p.nu_p * ww  # |w||z| bounds |w^T z|
+        diag.step_time_s = time.perf_counter() - t_start
+        out = ControlOutput(tau=tau_applied, F=F_applied, F_s=F_s, e=e, edot=edot, diagnostics=diag)
+        self.last = out
+        return out
+
+    def _solve(
+        self, td: TaskDynamics, x0: np.ndarray, z: np.ndarray, F_ff: np.ndarray, tau0: np.ndarray
+    ) -> tuple[np.ndarray, QpResult, str]:
+        """Solve the QP; return (du_0, result, fallback reason or '')."""
+        n = self.n
+        p = self.settings.passivity
+        H, g, A, lo, hi, _ = self.build_qp(td, x0, F_ff, tau0)
+        # Scale: U = T s with T = blockdiag(Lambda0^1/2), objective by 1/max|H|.
+        nb = len(self.blocks)
+        T = self.T_blk
+        Hs = np.einsum("ik,akbl,lj->aibj", T, H.reshape(nb, n, nb, n), T).reshape(self.nu, self.nu)
+        gs = (g.reshape(nb, n) @ T).ravel()
+        As = (A.reshape(-1, nb, n) @ T).reshape(A.shape[0], self.nu)
+        scale = 1.0 / max(np.abs(Hs).max(), 1e-300)
+        Hs *= scale
+        gs *= scale
+        zz = float(z @ z)
+        KDz = self.K_d @ z
+        impose = self.imposes_passivity and zz > 1e-24
+        if impose and p.nu_p == 0.0:
+            # z^T du_0 <= z^T K_d z - rho z^T z  (w = du_0 - K_d z)
+            row = z @ T
+            norm = float(np.linalg.norm(row))  # unit row: solver tolerances then mean the same at any |z|
+            As[0, :n] = row / norm
+            hi[0] = (float(z @ KDz) - p.rho * zz) / norm
+        deadline = self.settings.deadline_s
+        t0 = time.perf_counter()
+        res = None
+        du0 = np.zeros(n)
+        for cut in range(self.n_cut_rows if (impose and p.nu_p > 0) else 1):
+            if impose and p.nu_p > 0:
+                w_at = -KDz if cut == 0 else du0 - KDz  # linearise at F_s first, then at the last answer
+                grad = 2.0 * p.nu_p * w_at + z
+                gval = p.nu_p * float(w_at @ w_at) + float(z @ w_at) + p.rho * zz
+                # gval + grad^T (w - w_at) <= 0 with w = du_0 - K_d z
+                row = grad @ T
+                norm = float(np.linalg.norm(row))
+                As[cut, :n] = row / norm
+                hi[cut] = (float(grad @ (w_at + KDz)) - gval) / norm
+            remaining = deadline - (time.perf_counter() - t0) if deadline > 0 else 0.0
+            if deadline > 0 and remaining <= 0:
+                break
+            res = self._qp.solve(Hs, gs, As, lo, hi, time_limit_s=remaining)
+            if not res.solved or res.x is None:
+                return du0, res, f"QP not solved ({res.status})"
+            du0 = T @ res.x[:n]
+            if not (impose and p.nu_p > 0):
+                break
+            w_now = du0 - KDz
+            if p.nu_p * float(w_now @ w_now) + float(z @ w_now) + p.rho * zz <= 0.0:
+                break
+        elapsed = time.perf_counter() - t0
+        if res is None:
+            res = QpResult(x=None, status="deadline", solved=False, iterations=0, solve_time_s=elapsed)
+            return du0, res, "deadline"
+        res.solve_time_s = elapsed
+        if deadline > 0 and elapsed > deadline:
+            return du0, res, f"deadline ({1e3 * elapsed:.2f} ms > {1e3 * deadline:.2f} ms)"
+        if not np.all(np.isfinite(du0)):
+            return du0, res, "non-finite solution"
+        if impose:
+            du0, ok = self._enforce_passivity(du0, z, KDz)
+            if not ok:
+                return du0, res, "passivity constraint not met by the QP solution"
+        return du0, res, ""
+
+    def _enforce_passivity(self, du0: np.ndarray, z: np.ndarray, KDz: np.ndarray) -> tuple[np.ndarray, bool]:
+        """Remove the solver's tolerance-sized violation exactly; refuse anything larger."""
+        p = self.settings.passivity
+        zz = float(z @ z)
+
+        def g_of(du: np.ndarray) -> float:
+            w = du - KDz
+            return p.nu_p * float(w @ w) + float(z @ w) + p.rho * zz
+
+        w0 = du0 - KDz
+        scale = math.sqrt(zz * float(w0 @ w0)) + p.rho * zz + p.nu_p * float(w0 @ w0) + 1e-300
+        viol = g_of(du0)
+        if viol <= 0.0:
+            return du0, True
+        if viol > 1e-3 * scale and p.nu_p == 0.0:
+            return du0, False
+        if p.nu_p == 0.0:
+            return du0 - (viol / zz) * z * (1.0 + 1e-12), True
+        # nu_p > 0: du = 0 (F_s) is strictly feasible; move along the segment to the boundary.
+        a = p.nu_p * float(du0 @ du0)
+        b = float(du0 @ (2.0 * p.nu_p * (-KDz) + z))
+        c = g_of(np.zeros_like(du0))
+        disc = b * b - 4.0 * a * c
+        if a <= 0 or disc < 0:
+            return du0, False
+        s = (-b + math.sqrt(disc)) / (2.0 * a)
+        s = min(1.0, max(0.0, s)) * (1.0 - 1e-12)
+        return s * du0, True

@@ -1,0 +1,155 @@
+"""Dense-structured QPs of fixed shape, solved every sample:
+
+    minimise 1/2 x^T H x + g^T x   subject to   l <= A x <= u.
+
+Two backends behind one interface. OSQP (the default) is set up once with a fixed sparsity
+pattern (``H_mask``, ``A_mask``); each sample only its values, bounds and warm start change.
+DAQP, a dual active-set solver, solves the same dense QP exactly; it is the accuracy
+reference of the benchmark and may be selected instead.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Literal, Protocol
+
+import numpy as np
+import scipy.sparse as sp
+
+from .errors import PnmpcError
+from .settings import SettingsValueError
+
+INF = 1e30  # OSQP's and DAQP's "no bound"
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """QP solver choice and tolerances (chosen by measurement: docs/performance.md)."""
+
+    backend: Literal["daqp", "osqp"] = "daqp"
+    eps_abs: float = 1e-6
+    eps_rel: float = 1e-6
+    max_iter: int = 4000
+    polish: bool = True
+    check_termination: int = 5
+
+    def __post_init__(self) -> None:
+        for name in ("eps_abs", "eps_rel"):
+            if not 0 < getattr(self, name) < 1:
+                raise SettingsValueError(name, f"must be in (0, 1), got {getattr(self, name)}")
+        if self.max_iter < 1:
+            raise SettingsValueError("max_iter", f"must be >= 1, got {self.max_iter}")
+        if self.check_termination < 1:
+            raise SettingsValueError("check_termination", f"must be >= 1, got {self.check_termination}")
+
+
+@dataclass
+class QpResult:
+    x: np.ndarray | None  # None unless solved
+    status: str
+    solved: bool
+    iterations: int
+    solve_time_s: float
+
+
+class QpSolver(Protocol):
+    def solve(
+        self, H: np.ndarray, g: np.ndarray, A: np.ndarray, l: np.ndarray, u: np.ndarray, *, time_limit_s: float
+    ) -> QpResult: ...
+
+
+class OsqpSolver:
+    """OSQP with a fixed pattern: H's upper triangle where ``H_mask``, A where ``A_mask``."""
+
+    def __init__(self, H_mask: np.ndarray, A_mask: np.ndarray, settings: SolverSettings) -> None:
+        import osqp
+
+        self._osqp = osqp
+        n = H_mask.shape[0]
+        if H_mask.shape != (n, n) or A_mask.shape[1] != n:
+            raise PnmpcError(f"QP masks do not fit: H {H_mask.shape}, A {A_mask.shape}")
+        Hu = sp.csc_matrix(np.triu(H_mask | H_mask.T).astype(float))
+        Hu.sort_indices()
+        Am = sp.csc_matrix(A_mask.astype(float))
+        Am.sort_indices()
+        # (row, col) of every stored entry, in CSC order: values are gathered with these.
+        self._h_idx = (Hu.indices, np.repeat(np.arange(n), np.diff(Hu.indptr)))
+        self._a_idx = (Am.indices, np.repeat(np.arange(n), np.diff(Am.indptr)))
+        self.n = n
+        self.m = A_mask.shape[0]
+        self.solver = osqp.OSQP()
+        self.solver.setup(
+            P=Hu,
+            q=np.zeros(n),
+            A=Am,
+            l=-INF * np.ones(self.m),
+            u=INF * np.ones(self.m),
+            eps_abs=settings.eps_abs,
+            eps_rel=settings.eps_rel,
+            max_iter=settings.max_iter,
+            polishing=settings.polish,
+            check_termination=settings.check_termination,
+            warm_starting=True,
+            verbose=False,
+        )
+        self._x_prev: np.ndarray | None = None
+        self._y_prev: np.ndarray | None = None
+
+    def solve(
+        self, H: np.ndarray, g: np.ndarray, A: np.ndarray, l: np.ndarray, u: np.ndarray, *, time_limit_s: float
+    ) -> QpResult:
+        t0 = time.perf_counter()
+        self.solver.update(Px=H[self._h_idx], q=g, Ax=A[self._a_idx], l=l, u=u)
+        if time_limit_s > 0:
+            self.solver.update_settings(time_limit=time_limit_s, verbose=False)
+        if self._x_prev is not None:
+            self.solver.warm_start(x=self._x_prev, y=self._y_prev)
+        res = self.solver.solve(raise_error=False)
+        dt = time.perf_counter() - t0
+        status = res.info.status
+        solved = res.info.status_val == self._osqp.SolverStatus.OSQP_SOLVED
+        x = None
+        if solved and np.all(np.isfinite(res.x)):
+            x = np.array(res.x)
+            self._x_prev, self._y_prev = x, np.array(res.y)
+        else:
+            solved = False
+            self._x_prev = self._y_prev = None
+        return QpResult(x=x, status=str(status), solved=solved, iterations=int(res.info.iter), solve_time_s=dt)
+
+
+class DaqpSolver:
+    """DAQP on the dense QP: exact (active-set), no pattern to keep."""
+
+    def __init__(self, settings: SolverSettings) -> None:
+        try:
+            import daqp
+        except ImportError:
+            raise PnmpcError("solver.backend: daqp is not installed (pip install daqp)") from None
+        self._daqp = daqp
+        self._settings = settings
+
+    def solve(
+        self, H: np.ndarray, g: np.ndarray, A: np.ndarray, l: np.ndarray, u: np.ndarray, *, time_limit_s: float
+    ) -> QpResult:
+        t0 = time.perf_counter()
+        sense = np.zeros(len(l), dtype=np.int32)
+        x, _, flag, info = self._daqp.solve(
+            np.ascontiguousarray(H), g, np.ascontiguousarray(A), np.minimum(u, INF), np.maximum(l, -INF), sense
+        )
+        dt = time.perf_counter() - t0
+        solved = flag == 1 and np.all(np.isfinite(x))
+        return QpResult(
+            x=np.array(x) if solved else None,
+            status="solved" if flag == 1 else f"daqp exitflag {flag}",
+            solved=bool(solved),
+            iterations=int(info.get("iterations", 0)),
+            solve_time_s=dt,
+        )
+
+
+def make_solver(H_mask: np.ndarray, A_mask: np.ndarray, settings: SolverSettings) -> QpSolver:
+    if settings.backend == "daqp":
+        return DaqpSolver(settings)
+    return OsqpSolver(H_mask, A_mask, settings)
