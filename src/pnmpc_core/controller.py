@@ -228,6 +228,21 @@ class PnmpcController:
         self.a_b = np.zeros(n)
         self.n_limit_rows = self.Np * lay.n_v
         self.n_cut_rows = p.cuts if p.nu_p > 0 else 1
+        # Constant pieces of the prediction and the QP, built once.
+        self._Ac = np.zeros((2 * n, 2 * n))
+        self._Ac[:n, n:] = np.eye(n)
+        self._Bc = np.zeros((2 * n, n))
+        self._I2n = np.eye(2 * n)
+        self._Kfb = np.concatenate([self.R, self.K_d], axis=1)
+        self._E = np.zeros((self.Np, n, self.nu))
+        for j in range(self.Np):
+            b = self.node_block[j]
+            self._E[j, :, b * n : (b + 1) * n] = np.eye(n)
+        self._W_blocks = np.zeros((self.nu, self.nu))
+        Wm = settings.weights.input * self.Winv_metric
+        for b, count in enumerate(self.blocks):
+            self._W_blocks[b * n : (b + 1) * n, b * n : (b + 1) * n] = self.Ts * count * Wm
+        self._T_full = np.kron(np.eye(len(self.blocks)), self.T_blk)
         self._qp = None
         if self.variant != "passivity":
             H_mask = np.ones((self.nu, self.nu), dtype=bool)
@@ -246,30 +261,29 @@ class PnmpcController:
         """(Ad, Bd): x_{j+1} = Ad x_j + Bd du_j, the error dynamics under F_s + du."""
         n, Ts = self.n, self.Ts
         Li = td.Lambda_inv
-        Ac = np.zeros((2 * n, 2 * n))
-        Ac[:n, n:] = np.eye(n)
+        Ac = self._Ac
         Ac[n:, :n] = -Li @ self.R
         Ac[n:, n:] = -Li @ (self.K_d + td.Gamma)
-        Bc = np.zeros((2 * n, n))
+        Bc = self._Bc
         Bc[n:] = Li
-        Ad = np.eye(2 * n) + Ts * Ac + 0.5 * Ts * Ts * (Ac @ Ac)
-        Bd = Ts * Bc + 0.5 * Ts * Ts * (Ac @ Bc)
+        Ad = self._I2n + Ts * Ac + (0.5 * Ts * Ts) * (Ac @ Ac)
+        Bd = Ts * Bc + (0.5 * Ts * Ts) * (Ac @ Bc)
         return Ad, Bd
 
-    def condense(self, Ad: np.ndarray, Bd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Phi (Np+1, 2n, 2n) and S (Np+1, 2n, nu): x_j = Phi_j x0 + S_j U."""
+    def condense(self, Ad: np.ndarray, Bd: np.ndarray, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """xf (Np+1, 2n) and S (Np+1, 2n, nu): x_j = xf_j + S_j U (xf: the free response)."""
         n, Np = self.n, self.Np
         nx = 2 * n
-        Phi = np.empty((Np + 1, nx, nx))
+        xf = np.empty((Np + 1, nx))
         S = np.zeros((Np + 1, nx, self.nu))
-        Phi[0] = np.eye(nx)
+        xf[0] = x0
         for j in range(Np):
-            Phi[j + 1] = Ad @ Phi[j]
+            xf[j + 1] = Ad @ xf[j]
             b = self.node_block[j]
             nb = (b + 1) * n  # only blocks 0..b can have acted yet
             S[j + 1, :, :nb] = Ad @ S[j, :, :nb]
             S[j + 1, :, b * n : nb] += Bd
-        return Phi, S
+        return xf, S
 
     def build_qp(
         self, td: TaskDynamics, x0: np.ndarray, F_ff: np.ndarray, tau0: np.ndarray
@@ -278,34 +292,23 @@ class PnmpcController:
         n, Np, nu = self.n, self.Np, self.nu
         w = self.settings.weights
         Ad, Bd = self.prediction_matrices(td)
-        Phi, S = self.condense(Ad, Bd)
+        xf, S = self.condense(Ad, Bd, x0)
         Sf = S[1:]  # nodes 1..Np
-        xf = Phi[1:] @ x0  # free response
         Ke, Kv = w.position * self.R, w.velocity * self.Lambda0
         KS = np.concatenate([Ke @ Sf[:, :n], Kv @ Sf[:, n:]], axis=1)
-        H = self.Ts * np.einsum("jxa,jxb->ab", Sf, KS)
-        g = self.Ts * np.einsum("jxa,jx->a", KS, xf)
-        Wm = w.input * self.Winv_metric
-        counts = np.asarray(self.blocks, dtype=float)
-        for b, c in enumerate(counts):
-            H[b * n : (b + 1) * n, b * n : (b + 1) * n] += self.Ts * c * Wm
+        H = self.Ts * (Sf.reshape(-1, nu).T @ KS.reshape(-1, nu))
+        g = self.Ts * (KS.reshape(-1, nu).T @ xf[1:].ravel())
+        H += self._W_blocks
         if self.uses_terminal:
-            SN, xN = S[Np], Phi[Np] @ x0
+            SN, xN = S[Np], xf[Np]
             PS = np.concatenate([self.R @ SN[:n], td.Lambda @ SN[n:]], axis=0)
             H += SN.T @ PS
             g += PS.T @ xN
         H = 0.5 * (H + H.T)
         # Actuator limits at nodes 0..Np-1: tau_j = J^T (F_ff_j - [R K_d] x_j + du_b(j)) + N^T tau0.
-        Kfb = np.concatenate([self.R, self.K_d], axis=1)
-        x_nodes = Phi[:-1] @ x0  # (Np, 2n)
-        Sn = S[:-1]  # (Np, 2n, nu)
-        E = np.zeros((Np, n, nu))
-        for j in range(Np):
-            b = self.node_block[j]
-            E[j, :, b * n : (b + 1) * n] = np.eye(n)
         JT = td.J.T
-        D = JT @ (E - Kfb @ Sn)  # (Np, n_v, nu)
-        c = (JT @ (F_ff - x_nodes @ Kfb.T).T).T + td.N.T @ tau0  # (Np, n_v)
+        D = JT @ (self._E - self._Kfb @ S[:-1])  # (Np, n_v, nu)
+        c = (F_ff - xf[:-1] @ self._Kfb.T) @ td.J + td.N.T @ tau0  # (Np, n_v)
         lim = self.model.torque_limits
         A = np.zeros((self.n_cut_rows + self.n_limit_rows, nu))
         A[self.n_cut_rows :] = D.reshape(self.n_limit_rows, nu)
@@ -313,7 +316,7 @@ class PnmpcController:
         hi = np.full(A.shape[0], INF)
         lo[self.n_cut_rows :] = (-lim - c).ravel()
         hi[self.n_cut_rows :] = (lim - c).ravel()
-        return H, g, A, lo, hi, {"Phi": Phi, "S": S}
+        return H, g, A, lo, hi, {"xf": xf, "S": S}
 
     # ---- the sample -------------------------------------------------------------------------
 
@@ -358,7 +361,7 @@ class PnmpcController:
         tau = td.J.T @ F_cmd + td.N.T @ tau0
         lim = self.model.torque_limits
         tau_applied = np.clip(tau, -lim, lim)
-        diag.saturated = bool(np.any(tau_applied != tau))
+        diag.saturated = bool(np.any(np.abs(tau) > lim * (1.0 + 1e-6)))  # beyond the solver's tolerance
         F_applied = td.Jbar.T @ tau_applied  # Jbar^T N^T = 0: the task force that reaches the task
         w_vec = F_applied - F_s + (-self.K_d @ edot)  # w = du - K_d z, du = F - F_s
         p = self.settings.passivity
@@ -381,11 +384,10 @@ class PnmpcController:
         p = self.settings.passivity
         H, g, A, lo, hi, _ = self.build_qp(td, x0, F_ff, tau0)
         # Scale: U = T s with T = blockdiag(Lambda0^1/2), objective by 1/max|H|.
-        nb = len(self.blocks)
-        T = self.T_blk
-        Hs = np.einsum("ik,akbl,lj->aibj", T, H.reshape(nb, n, nb, n), T).reshape(self.nu, self.nu)
-        gs = (g.reshape(nb, n) @ T).ravel()
-        As = (A.reshape(-1, nb, n) @ T).reshape(A.shape[0], self.nu)
+        T, Tf = self.T_blk, self._T_full
+        Hs = Tf @ H @ Tf
+        gs = Tf @ g
+        As = A @ Tf
         scale = 1.0 / max(np.abs(Hs).max(), 1e-300)
         Hs *= scale
         gs *= scale

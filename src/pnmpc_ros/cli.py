@@ -3,26 +3,25 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
-import time
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
+from plant_sim.errors import PlantError
+from plant_sim.plant import PlantSettings, load_plant_settings
+from pnmpc_core.controller import ControllerSettings, even_blocking, load_controller_settings
 from pnmpc_core.description import default_config_dir
 from pnmpc_core.errors import PnmpcError
 from pnmpc_core.model import RobotModel, kinetic_energy, momentum_world
-from plant_sim.errors import PlantError
-from plant_sim.plant import Plant, load_plant_settings
-from plant_sim.runner import random_initial_velocity, run, zero_controller
 
-from .figures import overview_figure
+from .figures import comparison_figure, overview_figure, paper_figure, storage_figure
+from .offline import CONTROLLERS, ScenarioResult, run_scenario
 from .progress import ProgressBar
-
-CONTROLLERS = ("zero",)
 
 
 class CliError(Exception):
@@ -36,6 +35,16 @@ def _positive_float(text: str) -> float:
         raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
     if not (math.isfinite(x) and x > 0):
         raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text!r}")
+    return x
+
+
+def _positive_int(text: str) -> int:
+    try:
+        x = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    if x < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {x}")
     return x
 
 
@@ -80,52 +89,101 @@ def _conservation(model: RobotModel, q: np.ndarray, v: np.ndarray) -> dict[str, 
     return {"kinetic energy": rel(E), "linear momentum": rel(L), "angular momentum": rel(H)}
 
 
-def cmd_simulate(args: argparse.Namespace) -> int:
-    out = _prepare_out(Path(args.out), args.overwrite)
+def _settings(args: argparse.Namespace) -> tuple[RobotModel, PlantSettings, ControllerSettings]:
     model = RobotModel.from_yaml(args.config)
     plant_settings = load_plant_settings(args.plant_config)
-    plant = Plant(model.description, plant_settings, joint_order=model.layout.joint_names)
-    q0, v0 = model.initial_state()
-    if args.initial_velocity_seed is not None:
-        v0 = random_initial_velocity(model.layout.n_v, args.initial_velocity_seed)
-    plant.reset(q0, v0)
-    controller = zero_controller(model.layout.n_v)
-    wall0 = time.perf_counter()
-    with ProgressBar(f"simulate {args.controller}") as bar:
-        traj = run(plant, controller, duration_s=args.duration, control_period_s=args.control_period,
-                   on_progress=bar.update)  # fmt: skip
-    wall = time.perf_counter() - wall0
-    arrays = traj.arrays()
+    if args.payload_scale is not None:
+        pert = dataclasses.replace(plant_settings.perturbation, payload_mass=args.payload_scale,
+                                   payload_inertia=args.payload_scale)  # fmt: skip
+        plant_settings = dataclasses.replace(plant_settings, perturbation=pert)
+    ctl = load_controller_settings(args.controller_config)
+    if args.horizon is not None:
+        ctl = dataclasses.replace(ctl, horizon=args.horizon, blocking=even_blocking(args.horizon))
+    if args.no_bias:
+        ctl = dataclasses.replace(ctl, bias=dataclasses.replace(ctl.bias, enabled=False))
+    return model, plant_settings, ctl
 
+
+def _write_run(out: Path, model: RobotModel, result: ScenarioResult, title: str) -> dict:
+    arrays, metrics = result.arrays, dict(result.metrics)
     (out / "robot.urdf").write_text(model.urdf)
     np.savez_compressed(out / "trajectory.npz", **arrays)
     drift = _conservation(model, arrays["q"], arrays["v"])
-    fmag = np.linalg.norm(arrays["contact_force"], axis=1)
-    metrics = {
-        "controller": args.controller,
-        "duration_s": float(arrays["t"][-1]),
-        "samples": int(len(arrays["t"])),
-        "control_period_s": args.control_period,
-        "plant_timestep_s": plant.timestep,
-        "integrator": plant_settings.integrator,
-        "initial_velocity_seed": args.initial_velocity_seed,
-        "contact_enabled": plant_settings.contact.enabled,
-        "kinetic_energy_max_relative_drift": float(drift["kinetic energy"].max()),
-        "linear_momentum_max_relative_drift": float(drift["linear momentum"].max()),
-        "angular_momentum_max_relative_drift": float(drift["angular momentum"].max()),
-        "peak_contact_force_n": float(fmag.max()),
-        "contact_fraction": float(np.mean(fmag > 0)),
-        "peak_joint_torque_nm": float(np.abs(arrays["tau"][:, 6:]).max()),
-        "peak_base_force_n": float(np.abs(arrays["tau"][:, 0:3]).max()),
-        "peak_base_torque_nm": float(np.abs(arrays["tau"][:, 3:6]).max()),
-        "wall_time_s": wall,
-        "realtime_factor": float(arrays["t"][-1] / wall) if wall > 0 else None,
-    }
+    for key, series in drift.items():
+        metrics[f"{key.replace(' ', '_')}_max_relative_drift"] = float(series.max())
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-    overview_figure(arrays, model.layout, out / "overview.png",
-                    title=f"pnmpc simulate --controller {args.controller}", conservation=drift)  # fmt: skip
-    print(f"wrote {out}/robot.urdf, trajectory.npz, metrics.json, overview.png "
-          f"({metrics['samples']} samples, {wall:.1f} s wall)")  # fmt: skip
+    if metrics["controller"] == "zero":
+        overview_figure(arrays, model.layout, out / "overview.png", title=title, conservation=drift)
+    else:
+        paper_figure(arrays, model.layout, out / "tracking.png", title=title, arm=metrics["tracked_arm"])
+        storage_figure(arrays, out / "passivity.png", title=title)
+    return metrics
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    out = _prepare_out(Path(args.out), args.overwrite)
+    model, plant_settings, ctl = _settings(args)
+    with ProgressBar(f"simulate {args.controller}") as bar:
+        result = run_scenario(model, plant_settings, ctl, controller=args.controller, duration_s=args.duration,
+                              initial_velocity_seed=args.initial_velocity_seed, on_progress=bar.update)  # fmt: skip
+    m = _write_run(out, model, result, f"pnmpc simulate --controller {args.controller}")
+    print(f"wrote {out}: robot.urdf, trajectory.npz, metrics.json and figures "
+          f"({m['samples']} samples, {result.wall_time_s:.1f} s wall)")  # fmt: skip
+    if m["rms_position_error_m"] is not None:
+        print(f"{args.controller}: RMS error {1e3 * m['rms_position_error_m']:.4f} mm over t >= 2 s, "
+              f"settling {m['settling_time_s']} s, fallbacks {m['fallback_samples']}")  # fmt: skip
+    return 0
+
+
+def _fmt(x: object, scale: float = 1.0, digits: int = 4) -> str:
+    if x is None:
+        return "n/a"
+    return f"{float(x) * scale:.{digits}g}"  # type: ignore[arg-type]
+
+
+def comparison_table(rows: dict[str, dict]) -> str:
+    head = ("| controller | RMS error (mm, t >= 2 s) | max error (mm) | settling to 1 mm (s) | passivity violations "
+            "| fallbacks | solve median / p99 (ms) | peak joint torque (N m) | peak base force (N) | peak base torque (N m) |")  # fmt: skip
+    lines = [head, "|" + "---|" * 10]
+    for name, m in rows.items():
+        st = m.get("solve_time_ms")
+        solve = f"{st['median']:.3f} / {st['p99']:.3f}" if st else "-"
+        lines.append(
+            f"| {name} | {_fmt(m['rms_position_error_m'], 1e3)} | {_fmt(m['max_position_error_m'], 1e3)} "
+            f"| {_fmt(m['settling_time_s'])} | {m['passivity_violations']} | {m['fallback_samples']} | {solve} "
+            f"| {_fmt(m['peak_joint_torque_nm'])} | {_fmt(m['peak_base_force_n'])} | {_fmt(m['peak_base_torque_nm'])} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    out = _prepare_out(Path(args.out), args.overwrite)
+    model, plant_settings, ctl = _settings(args)
+    variants = args.variants
+    rows: dict[str, dict] = {}
+    runs: dict[str, dict[str, np.ndarray]] = {}
+    with ProgressBar("compare") as bar:
+        for i, name in enumerate(variants):
+            def progress(f: float, i: int = i) -> None:
+                bar.update((i + f) / len(variants))
+
+            result = run_scenario(model, plant_settings, ctl, controller=name, duration_s=args.duration,
+                                  on_progress=progress)  # fmt: skip
+            sub = out / name
+            sub.mkdir(exist_ok=True)
+            rows[name] = _write_run(sub, model, result, f"{name} (pnmpc compare)")
+            runs[name] = result.arrays
+    table = comparison_table(rows)
+    setup = (f"Scenario: eq 23, {args.duration:g} s, horizon {ctl.horizon} (blocking {list(ctl.blocking)}), "
+             f"Ts {1e3 * ctl.sample_time_s:g} ms, omega {ctl.gains.omega:g} rad/s, solver {ctl.solver.backend}, "
+             f"payload scale {plant_settings.perturbation.payload_mass:g}, bias correction "
+             f"{'on' if ctl.bias.enabled else 'off'}.")  # fmt: skip
+    (out / "comparison.md").write_text(f"# pnmpc compare\n\n{setup}\n\n{table}")
+    (out / "comparison.json").write_text(json.dumps({"setup": setup, "metrics": rows}, indent=2) + "\n")
+    comparison_figure(runs, out / "comparison.png", title=f"tracking errors, {setup[10:60]}...")
+    print(setup)
+    print(table)
+    print(f"wrote {out}: comparison.md, comparison.json, comparison.png and one folder per controller")
     return 0
 
 
@@ -134,17 +192,30 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="pnmpc", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
+    def common(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--duration", type=_positive_float, default=10.0, help="simulated seconds (default 10)")
+        p.add_argument("--out", required=True, help="output folder (created; must be empty unless --overwrite)")
+        p.add_argument("--overwrite", action="store_true", help="allow writing into a non-empty --out")
+        p.add_argument("--config", default=str(cfg / "robot.yaml"), help="robot description YAML")
+        p.add_argument("--plant-config", default=str(cfg / "plant.yaml"), help="plant settings YAML")
+        p.add_argument("--controller-config", default=str(cfg / "controller.yaml"), help="controller settings YAML")
+        p.add_argument("--horizon", type=_positive_int, default=None, help="override the horizon Np")
+        p.add_argument("--payload-scale", type=_positive_float, default=None,
+                       help="scale the plant's payload mass and inertia (the model keeps the nominal)")  # fmt: skip
+        p.add_argument("--no-bias", action="store_true", help="switch the bias correction off")
+
     sim = sub.add_parser("simulate", help="run the MuJoCo plant offline (no DDS) and write its outputs")
-    sim.add_argument("--controller", choices=CONTROLLERS, default="zero")
-    sim.add_argument("--duration", type=_positive_float, default=10.0, help="simulated seconds (default 10)")
+    sim.add_argument("--controller", choices=CONTROLLERS, default="pnmpc")
     sim.add_argument("--initial-velocity-seed", type=_seed, default=None,
                      help="start from a seeded random velocity instead of rest")  # fmt: skip
-    sim.add_argument("--control-period", type=_positive_float, default=0.002, help="controller sample time, s")
-    sim.add_argument("--out", required=True, help="output folder (created; must be empty unless --overwrite)")
-    sim.add_argument("--overwrite", action="store_true", help="allow writing into a non-empty --out")
-    sim.add_argument("--config", default=str(cfg / "robot.yaml"), help="robot description YAML")
-    sim.add_argument("--plant-config", default=str(cfg / "plant.yaml"), help="plant settings YAML")
+    common(sim)
     sim.set_defaults(func=cmd_simulate)
+
+    cmp_ = sub.add_parser("compare", help="run every controller on the same scenario; table and figures")
+    cmp_.add_argument("--variants", nargs="+", choices=[c for c in CONTROLLERS if c != "zero"],
+                      default=["pnmpc", "pnmpc1", "nmpc", "passivity"])  # fmt: skip
+    common(cmp_)
+    cmp_.set_defaults(func=cmd_compare)
     return parser
 
 
