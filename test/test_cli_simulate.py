@@ -51,7 +51,8 @@ def test_simulate_with_the_same_seed_is_reproducible(tmp_path) -> None:
         (["--duration", "nan"], "--duration: must be a positive finite number"),
         (["--initial-velocity-seed", "x"], "--initial-velocity-seed: not an integer"),
         (["--controller", "lqr"], "invalid choice: 'lqr'"),
-        (["--control-period", "0.0003"], "not a whole multiple of the plant step"),
+        (["--horizon", "0"], "--horizon: must be >= 1"),
+        (["--payload-scale", "-0.2"], "--payload-scale: must be a positive finite number"),
     ],
 )
 def test_simulate_rejects_bad_arguments_with_a_clear_message(tmp_path, args: list[str], message: str) -> None:
@@ -78,3 +79,38 @@ def test_simulate_reports_a_bad_config_by_file_and_key(tmp_path) -> None:
     assert r.returncode == 2
     assert f"{cfg}: spacecraft.body.box_m: missing value" in r.stderr
     assert "Traceback" not in r.stderr
+
+
+METRIC_KEYS = {
+    "controller", "rms_position_error_m", "max_position_error_m", "settling_time_s", "passivity_violations",
+    "fallback_samples", "solve_time_ms", "peak_joint_torque_nm", "peak_base_force_n", "peak_base_torque_nm",
+}  # fmt: skip
+
+
+def test_simulate_pnmpc_writes_tracking_arrays_metrics_and_figures(tmp_path) -> None:
+    out = tmp_path / "pnmpc"
+    r = _run("simulate", "--controller", "pnmpc", "--duration", "0.4", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    with np.load(out / "trajectory.npz") as z:
+        assert z["ee_position"].shape == z["ee_reference"].shape == (201, 3)
+        np.testing.assert_allclose(z["ee_position"][0], [0.6, 0.3, 0.5], atol=1e-9)
+        for key in ("V", "supply_rate", "passivity_margin", "fallback", "solve_time_s", "F", "F_s", "bias"):
+            assert key in z.files
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert METRIC_KEYS <= set(metrics)
+    assert set(metrics["solve_time_ms"]) == {"median", "p99", "max"}
+    assert metrics["rms_position_error_m"] is None  # a 0.4 s run has no t >= 2 s
+    for png in ("tracking.png", "passivity.png"):
+        assert (out / png).read_bytes()[:4] == b"\x89PNG"
+
+
+def test_compare_writes_a_table_json_and_figures_for_every_variant(tmp_path) -> None:
+    out = tmp_path / "cmp"
+    r = _run("compare", "--duration", "0.2", "--out", str(out), "--variants", "pnmpc", "passivity")
+    assert r.returncode == 0, r.stderr
+    table = (out / "comparison.md").read_text()
+    assert "| pnmpc |" in table and "| passivity |" in table
+    data = json.loads((out / "comparison.json").read_text())
+    assert set(data["metrics"]) == {"pnmpc", "passivity"}
+    assert (out / "comparison.png").stat().st_size > 10_000
+    assert (out / "pnmpc" / "trajectory.npz").is_file()

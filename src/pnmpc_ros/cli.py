@@ -108,13 +108,13 @@ def _write_run(out: Path, model: RobotModel, result: ScenarioResult, title: str)
     arrays, metrics = result.arrays, dict(result.metrics)
     (out / "robot.urdf").write_text(model.urdf)
     np.savez_compressed(out / "trajectory.npz", **arrays)
-    drift = _conservation(model, arrays["q"], arrays["v"])
-    for key, series in drift.items():
-        metrics[f"{key.replace(' ', '_')}_max_relative_drift"] = float(series.max())
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-    if metrics["controller"] == "zero":
+    if metrics["controller"] == "zero":  # coasting: momentum and energy must be conserved
+        drift = _conservation(model, arrays["q"], arrays["v"])
+        for key, series in drift.items():
+            metrics[f"{key.replace(' ', '_')}_max_relative_drift"] = float(series.max())
         overview_figure(arrays, model.layout, out / "overview.png", title=title, conservation=drift)
-    else:
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    if metrics["controller"] != "zero":
         paper_figure(arrays, model.layout, out / "tracking.png", title=title, arm=metrics["tracked_arm"])
         storage_figure(arrays, out / "passivity.png", title=title)
     return metrics
@@ -180,7 +180,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
              f"{'on' if ctl.bias.enabled else 'off'}.")  # fmt: skip
     (out / "comparison.md").write_text(f"# pnmpc compare\n\n{setup}\n\n{table}")
     (out / "comparison.json").write_text(json.dumps({"setup": setup, "metrics": rows}, indent=2) + "\n")
-    comparison_figure(runs, out / "comparison.png", title=f"tracking errors, {setup[10:60]}...")
+    comparison_figure(runs, out / "comparison.png", title=f"tracking errors of every controller, eq 23, Np = {ctl.horizon}")
     print(setup)
     print(table)
     print(f"wrote {out}: comparison.md, comparison.json, comparison.png and one folder per controller")

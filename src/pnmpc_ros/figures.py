@@ -58,7 +58,7 @@ def overview_figure(
 
     ax = axes[1, 0]
     for i, c in enumerate("xyz"):
-        ax.plot(t, ee[:, 0, i], label=c)
+        ax.plot(t, ee[:, i], label=c)
     ax.set(title=f"{arm} end-effector position (world)", xlabel="t (s)", ylabel="m")
     ax.legend()
 
