@@ -4,6 +4,7 @@ sample_time_s: 0.002        # 500 Hz
 horizon: 10                 # Np: 20 ms ahead
 blocking: [1, 3, 6]         # input blocks over the horizon (sum = horizon)
 deadline_s: 0.002           # a solve past it falls back to F_s; 0 disables the check
+limit_nodes: block_starts   # actuator limits at the first node of each block (all: at every node)
 gains:                      # the terminal law F_s: R = omega^2 Lambda0, K_d = 2 zeta omega Lambda0
   omega: 20.0
   zeta: 1.0
@@ -24,7 +25,7 @@ solver:
   eps_abs: 1.0e-6
   eps_rel: 1.0e-6
   max_iter: 4000
-  polish: true
+  polish: false             # OSQP prints to stdout when polishing finds nothing to do
   check_termination: 5
 reference:
   kind: eq23                # eq23 | hold | step

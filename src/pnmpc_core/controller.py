@@ -120,6 +120,7 @@ class ControllerSettings:
     horizon: int = 10
     blocking: tuple[int, ...] = (1, 3, 6)
     deadline_s: float = 0.002  # a solve past it falls back to F_s; 0 disables the check
+    limit_nodes: Literal["all", "block_starts"] = "block_starts"  # nodes where the limits are imposed
     gains: GainSettings = field(default_factory=GainSettings)
     weights: WeightSettings = field(default_factory=WeightSettings)
     passivity: PassivitySettings = field(default_factory=PassivitySettings)
@@ -226,7 +227,9 @@ class PnmpcController:
         self.T_blk = _sqrtm_spd(self.Lambda0)
         self.Winv_metric = np.linalg.inv(self.Lambda0)
         self.a_b = np.zeros(n)
-        self.n_limit_rows = self.Np * lay.n_v
+        starts = np.concatenate([[0], np.cumsum(self.blocks)[:-1]])
+        self.limit_nodes = np.arange(self.Np) if settings.limit_nodes == "all" else starts
+        self.n_limit_rows = len(self.limit_nodes) * lay.n_v
         self.n_cut_rows = p.cuts if p.nu_p > 0 else 1
         # Constant pieces of the prediction and the QP, built once.
         self._Ac = np.zeros((2 * n, 2 * n))
@@ -234,10 +237,10 @@ class PnmpcController:
         self._Bc = np.zeros((2 * n, n))
         self._I2n = np.eye(2 * n)
         self._Kfb = np.concatenate([self.R, self.K_d], axis=1)
-        self._E = np.zeros((self.Np, n, self.nu))
-        for j in range(self.Np):
+        self._E = np.zeros((len(self.limit_nodes), n, self.nu))
+        for r, j in enumerate(self.limit_nodes):
             b = self.node_block[j]
-            self._E[j, :, b * n : (b + 1) * n] = np.eye(n)
+            self._E[r, :, b * n : (b + 1) * n] = np.eye(n)
         self._W_blocks = np.zeros((self.nu, self.nu))
         Wm = settings.weights.input * self.Winv_metric
         for b, count in enumerate(self.blocks):
@@ -248,12 +251,13 @@ class PnmpcController:
             H_mask = np.ones((self.nu, self.nu), dtype=bool)
             A_mask = np.zeros((self.n_cut_rows + self.n_limit_rows, self.nu), dtype=bool)
             A_mask[: self.n_cut_rows, :n] = True
-            for j in range(self.Np):
+            for r, j in enumerate(self.limit_nodes):
                 b = self.node_block[j]
-                A_mask[self.n_cut_rows + j * lay.n_v : self.n_cut_rows + (j + 1) * lay.n_v, : (b + 1) * n] = True
+                A_mask[self.n_cut_rows + r * lay.n_v : self.n_cut_rows + (r + 1) * lay.n_v, : (b + 1) * n] = True
             self.A_mask = A_mask
             self._qp = make_solver(H_mask, A_mask, settings.solver)
         self.last: ControlOutput | None = None
+        self.last_qp: tuple[np.ndarray, ...] | None = None
 
     # ---- pieces, public for tests and benchmarks ---------------------------------------------
 
@@ -306,9 +310,10 @@ class PnmpcController:
             g += PS.T @ xN
         H = 0.5 * (H + H.T)
         # Actuator limits at nodes 0..Np-1: tau_j = J^T (F_ff_j - [R K_d] x_j + du_b(j)) + N^T tau0.
+        nodes = self.limit_nodes
         JT = td.J.T
-        D = JT @ (self._E - self._Kfb @ S[:-1])  # (Np, n_v, nu)
-        c = (F_ff - xf[:-1] @ self._Kfb.T) @ td.J + td.N.T @ tau0  # (Np, n_v)
+        D = JT @ (self._E - self._Kfb @ S[nodes])  # (nodes, n_v, nu)
+        c = (F_ff[nodes] - xf[nodes] @ self._Kfb.T) @ td.J + td.N.T @ tau0  # (nodes, n_v)
         lim = self.model.torque_limits
         A = np.zeros((self.n_cut_rows + self.n_limit_rows, nu))
         A[self.n_cut_rows :] = D.reshape(self.n_limit_rows, nu)
@@ -418,6 +423,7 @@ class PnmpcController:
             if deadline > 0 and remaining <= 0:
                 break
             res = self._qp.solve(Hs, gs, As, lo, hi, time_limit_s=remaining)
+            self.last_qp = (Hs, gs, As, lo, hi)  # the scaled QP just solved (du_0 = T s[:n]), for benchmarks
             if not res.solved or res.x is None:
                 return du0, res, f"QP not solved ({res.status})"
             du0 = T @ res.x[:n]

@@ -31,7 +31,7 @@ class SolverSettings:
     eps_abs: float = 1e-6
     eps_rel: float = 1e-6
     max_iter: int = 4000
-    polish: bool = True
+    polish: bool = False  # OSQP 1.x prints to stdout on every polish that finds no active set, verbose or not
     check_termination: int = 5
 
     def __post_init__(self) -> None:
