@@ -38,6 +38,16 @@ def _positive_float(text: str) -> float:
     return x
 
 
+def _non_negative_float(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(x) and x >= 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
+    return x
+
+
 def _positive_int(text: str) -> int:
     try:
         x = int(text)
@@ -99,6 +109,8 @@ def _settings(args: argparse.Namespace) -> tuple[RobotModel, PlantSettings, Cont
     ctl = load_controller_settings(args.controller_config)
     if args.horizon is not None:
         ctl = dataclasses.replace(ctl, horizon=args.horizon, blocking=even_blocking(args.horizon))
+    if args.deadline is not None:
+        ctl = dataclasses.replace(ctl, deadline_s=args.deadline)
     if args.no_bias:
         ctl = dataclasses.replace(ctl, bias=dataclasses.replace(ctl.bias, enabled=False))
     return model, plant_settings, ctl
@@ -203,6 +215,8 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--payload-scale", type=_positive_float, default=None,
                        help="scale the plant's payload mass and inertia (the model keeps the nominal)")  # fmt: skip
         p.add_argument("--no-bias", action="store_true", help="switch the bias correction off")
+        p.add_argument("--deadline", type=_non_negative_float, default=None,
+                       help="solver deadline in s (0: no check, so results do not depend on machine load)")  # fmt: skip
 
     sim = sub.add_parser("simulate", help="run the MuJoCo plant offline (no DDS) and write its outputs")
     sim.add_argument("--controller", choices=CONTROLLERS, default="pnmpc")
