@@ -11,7 +11,7 @@ gains:                      # the terminal law F_s: R = omega^2 Lambda0, K_d = 2
   null_space_damping: 20.0  # tau_0 = -k_N M nu
 weights:                    # K = blockdiag(position R, velocity Lambda0), W = input Lambda0^-1
   position: 1.0
-  velocity: 1.0
+  velocity: 10.0            # a damped transient: see docs/results.md, "Tuning"
   input: 1.0e-4
 passivity:                  # eq 15 on the first move: w^T z <= -rho z^T z - nu_p w^T w
   rho: 0.0

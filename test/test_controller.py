@@ -113,7 +113,10 @@ def test_passivity_constraint_holds_on_every_applied_input_of_the_paper_transien
     from plant_sim.plant import PlantSettings
 
     s = load_controller_settings(CONFIG / "controller.yaml")
-    s = dataclasses.replace(s, deadline_s=0.0, passivity=PassivitySettings(rho=0.05))
+    # A lightly damped stage cost (velocity weight 1), under which the optimiser pushes against the
+    # constraint: with the default (10) it never binds on this scenario (docs/results.md).
+    s = dataclasses.replace(s, deadline_s=0.0, passivity=PassivitySettings(rho=0.05),
+                            weights=dataclasses.replace(s.weights, velocity=1.0))  # fmt: skip
     res = run_scenario(model, PlantSettings(), s, controller="pnmpc", duration_s=0.6)
     a = res.arrays
     assert passivity_violations(a) == 0

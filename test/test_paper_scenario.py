@@ -1,7 +1,7 @@
 """Regression: the paper's scenario (eq 23 from the 0.2 m offset), short, with the true plant.
 
 Targets of the controller issue, checked on 3 s runs with the default actuator limits. The
-stated tolerances: PNMPC's RMS error is the 10 s figure of docs/results.md (0.00275 mm) to
+stated tolerances: PNMPC's RMS error is the 10 s figure of docs/results.md (0.00406 mm) to
 within a factor of 2; everything else is the issue's own bound.
 """
 
@@ -38,7 +38,7 @@ def nominal(model: RobotModel, settings) -> dict[str, dict]:
 def test_pnmpc_tracks_eq23_to_a_tenth_of_a_millimetre(nominal) -> None:
     m = nominal["pnmpc"]
     assert m["rms_position_error_m"] <= 1e-4
-    assert 0.5 * 2.75e-6 <= m["rms_position_error_m"] <= 2.0 * 2.75e-6
+    assert 0.5 * 4.06e-6 <= m["rms_position_error_m"] <= 2.0 * 4.06e-6
     assert m["passivity_violations"] == 0 and m["fallback_samples"] == 0
     # the actuator limits were enforced, and they bound in the transient
     assert m["peak_joint_torque_nm"] <= 50.0 + 1e-9 and m["peak_base_force_n"] <= 100.0 + 1e-9
@@ -52,8 +52,10 @@ def test_pnmpc_settles_within_a_second_and_no_slower_than_the_passivity_law(nomi
 
 
 def test_pnmpc_is_no_worse_than_pnmpc1(nominal) -> None:
-    assert nominal["pnmpc"]["rms_position_error_m"] <= nominal["pnmpc1"]["rms_position_error_m"]
-    assert nominal["pnmpc"]["settling_time_s"] <= nominal["pnmpc1"]["settling_time_s"]
+    p, p1 = nominal["pnmpc"], nominal["pnmpc1"]
+    assert p["rms_position_error_m"] <= p1["rms_position_error_m"]
+    never = float("inf")  # None: not settled within the run
+    assert (p["settling_time_s"] or never) <= (p1["settling_time_s"] or never)
 
 
 @pytest.mark.parametrize("scale", [1.2, 0.8])

@@ -71,7 +71,7 @@ class WeightSettings:
     """
 
     position: float = 1.0
-    velocity: float = 1.0
+    velocity: float = 10.0
     input: float = 1e-4
 
     def __post_init__(self) -> None:
