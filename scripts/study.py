@@ -19,6 +19,8 @@ import dataclasses
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from plant_sim.plant import PerturbationSettings, PlantSettings
 from pnmpc_core.controller import even_blocking, load_controller_settings
 from pnmpc_core.description import default_config_dir
@@ -69,20 +71,25 @@ def main() -> int:
                 emit(f"| {label} | {ctl} | {'on' if bias else 'off'} | {mm(m['rms_position_error_m'])} "
                      f"| {sec(m['settling_time_s'])} |")  # fmt: skip
     emit()
-    emit("### NMPC and PNMPC across horizons and input weights (nominal plant)")
+    emit("### PNMPC, PNMPC1 and NMPC across horizons and weights (nominal plant)")
     emit()
-    emit("| horizon Np (blocking) | input weight | controller | RMS error (mm) | max error (mm) | settling (s) | fallbacks |")
-    emit("|---|---|---|---|---|---|---|")
-    for Np in (5, 10, 20, 40):
-        for w_in in (1e-7, 1e-4, 1e-2):
-            if Np != 10 and w_in != 1e-4:
-                continue
-            s = dataclasses.replace(base, horizon=Np, blocking=even_blocking(Np),
-                                    weights=dataclasses.replace(base.weights, input=w_in))  # fmt: skip
-            for ctl in ("pnmpc", "pnmpc1", "nmpc"):
-                m = run_scenario(model, PlantSettings(), s, controller=ctl, duration_s=args.duration).metrics
-                emit(f"| {Np} ({list(s.blocking)}) | {w_in:g} | {ctl} | {mm(m['rms_position_error_m'])} "
-                     f"| {mm(m['max_position_error_m'])} | {sec(m['settling_time_s'])} | {m['fallback_samples']} |")  # fmt: skip
+    emit("| horizon Np (blocking) | velocity weight | input weight | controller | RMS error (mm) | max error (mm) "
+         "| settling (s) | peak joint rate (rad/s) | peak contact force (N) | fallbacks |")
+    emit("|---|---|---|---|---|---|---|---|---|---|")
+    w0 = base.weights
+    grid = [(Np, w0.velocity, w0.input) for Np in (5, 10, 20, 40)]
+    grid += [(10, w0.velocity, w_in) for w_in in (1e-7, 1e-2)]
+    grid += [(Np, 1.0, w0.input) for Np in (5, 10, 20, 40)]
+    for Np, w_v, w_in in grid:
+        s = dataclasses.replace(base, horizon=Np, blocking=even_blocking(Np),
+                                weights=dataclasses.replace(w0, input=w_in, velocity=w_v))  # fmt: skip
+        for ctl in ("pnmpc", "pnmpc1", "nmpc"):
+            r = run_scenario(model, PlantSettings(), s, controller=ctl, duration_s=args.duration)
+            m, a = r.metrics, r.arrays
+            qd = float(np.abs(a["v"][:, 6:]).max())
+            emit(f"| {Np} ({list(s.blocking)}) | {w_v:g} | {w_in:g} | {ctl} | {mm(m['rms_position_error_m'])} "
+                 f"| {mm(m['max_position_error_m'])} | {sec(m['settling_time_s'])} | {qd:.1f} "
+                 f"| {m['peak_contact_force_n']:.0f} | {m['fallback_samples']} |")  # fmt: skip
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text("\n".join(lines) + "\n")
