@@ -60,7 +60,9 @@ class _HoldBase:
 
     def _hold(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         n = len(t)
-        return np.tile(self.mu_hold, (n, 1)), np.zeros((n, self.layout.n_task)), np.zeros((n, self.layout.n_task))
+        zeros = np.zeros((3, n, self.layout.n_task))
+        zeros[0] = self.mu_hold
+        return zeros[0], zeros[1], zeros[2]
 
 
 class HoldReference(_HoldBase):
