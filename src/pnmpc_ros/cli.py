@@ -28,44 +28,26 @@ class CliError(Exception):
     """A bad argument or an output that cannot be written: exit status 2."""
 
 
-def _positive_float(text: str) -> float:
-    try:
-        x = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (math.isfinite(x) and x > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text!r}")
-    return x
+def _number(kind: type, minimum: float, *, strict: bool, message: str):  # noqa: ANN202
+    """An argparse type: a finite int or float, >= (or > when strict) minimum."""
+    noun = "an integer" if kind is int else "a number"
+
+    def parse(text: str) -> float | int:
+        try:
+            x = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not {noun}: {text!r}") from None
+        if not math.isfinite(x) or x < minimum or (strict and x == minimum):
+            raise argparse.ArgumentTypeError(f"{message}, got {text!r}")
+        return x
+
+    return parse
 
 
-def _non_negative_float(text: str) -> float:
-    try:
-        x = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (math.isfinite(x) and x >= 0):
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
-    return x
-
-
-def _positive_int(text: str) -> int:
-    try:
-        x = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if x < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {x}")
-    return x
-
-
-def _seed(text: str) -> int:
-    try:
-        x = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if x < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {x}")
-    return x
+_positive_float = _number(float, 0.0, strict=True, message="must be a positive finite number")
+_non_negative_float = _number(float, 0.0, strict=False, message="must be a finite number >= 0")
+_positive_int = _number(int, 1, strict=False, message="must be >= 1")
+_seed = _number(int, 0, strict=False, message="must be >= 0")
 
 
 def _prepare_out(path: Path, overwrite: bool) -> Path:
