@@ -246,6 +246,8 @@ class PnmpcController:
         for b, count in enumerate(self.blocks):
             self._W_blocks[b * n : (b + 1) * n, b * n : (b + 1) * n] = self.Ts * count * Wm
         self._T_full = np.kron(np.eye(len(self.blocks)), self.T_blk)
+        self._xf = np.empty((self.Np + 1, 2 * n))
+        self._S = np.zeros((self.Np + 1, 2 * n, self.nu))
         self._qp = None
         if self.variant != "passivity":
             H_mask = np.ones((self.nu, self.nu), dtype=bool)
@@ -275,17 +277,19 @@ class PnmpcController:
         return Ad, Bd
 
     def condense(self, Ad: np.ndarray, Bd: np.ndarray, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """xf (Np+1, 2n) and S (Np+1, 2n, nu): x_j = xf_j + S_j U (xf: the free response)."""
+        """xf (Np+1, 2n) and S (Np+1, 2n, nu): x_j = xf_j + S_j U (xf: the free response).
+
+        Both live in preallocated buffers (valid until the next call); S's zero pattern (block b
+        cannot act before its first node) never changes, so only the causal part is written.
+        """
         n, Np = self.n, self.Np
-        nx = 2 * n
-        xf = np.empty((Np + 1, nx))
-        S = np.zeros((Np + 1, nx, self.nu))
+        xf, S = self._xf, self._S
         xf[0] = x0
         for j in range(Np):
-            xf[j + 1] = Ad @ xf[j]
+            np.matmul(Ad, xf[j], out=xf[j + 1])
             b = self.node_block[j]
             nb = (b + 1) * n  # only blocks 0..b can have acted yet
-            S[j + 1, :, :nb] = Ad @ S[j, :, :nb]
+            np.matmul(Ad, S[j, :, :nb], out=S[j + 1, :, :nb])
             S[j + 1, :, b * n : nb] += Bd
         return xf, S
 
