@@ -29,6 +29,7 @@ Variants (paper section 4): ``pnmpc`` (V and the constraint), ``pnmpc1`` (constr
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -260,6 +261,14 @@ class PnmpcController:
             self._qp = make_solver(H_mask, A_mask, settings.solver)
         self.last: ControlOutput | None = None
         self.last_qp: tuple[np.ndarray, ...] | None = None
+
+    def set_weights(self, weights: WeightSettings) -> None:
+        """New cost weights, from the next sample on (the QP's structure does not change)."""
+        self.settings = dataclasses.replace(self.settings, weights=weights)
+        Wm = weights.input * self.Winv_metric
+        for b, count in enumerate(self.blocks):
+            sl = slice(b * self.n, (b + 1) * self.n)
+            self._W_blocks[sl, sl] = self.Ts * count * Wm
 
     # ---- pieces, public for tests and benchmarks ---------------------------------------------
 

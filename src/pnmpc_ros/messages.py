@@ -1,0 +1,240 @@
+"""Conversions between the core's numpy arrays and standard ROS 2 messages.
+
+Pure functions; every parser validates and raises :class:`MessageError` naming what is wrong,
+so that a node can count and reject a malformed message instead of integrating it.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PoseStamped, WrenchStamped
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from pnmpc_core.model import TaskLayout
+
+from .topology import BASE_COMMAND_NAMES, BASE_FRAME, WORLD_FRAME
+
+
+class MessageError(ValueError):
+    """A message that cannot be used; the text says why."""
+
+
+def stamp_ns(t: float) -> int:
+    """Simulation time in integer nanoseconds: the key the lockstep loop matches on."""
+    return int(round(t * 1e9))
+
+
+def to_stamp(ns: int) -> Time:
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def from_stamp(stamp: Time) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def task_names(layout: TaskLayout) -> list[str]:
+    names = ["base_x", "base_y", "base_z", "base_euler_1", "base_euler_2", "base_euler_3"]
+    for arm in layout.arm_names:
+        names += [f"{arm}_ee_{c}" for c in ("x", "y", "z", "rx", "ry", "rz")]
+    return names
+
+
+def command_names(layout: TaskLayout) -> list[str]:
+    return list(BASE_COMMAND_NAMES) + list(layout.joint_names)
+
+
+# ---- actuator command ---------------------------------------------------------------------------
+
+
+def command_msg(layout: TaskLayout, ns: int, tau: np.ndarray) -> JointState:
+    msg = JointState()
+    msg.header.stamp = to_stamp(ns)
+    msg.header.frame_id = BASE_FRAME
+    msg.name = command_names(layout)
+    msg.effort = [float(x) for x in tau]
+    return msg
+
+
+def parse_command(layout: TaskLayout, msg: JointState) -> np.ndarray:
+    """tau in Pinocchio's order from a command, whatever the order of its names."""
+    expected = command_names(layout)
+    if len(msg.name) != len(msg.effort):
+        raise MessageError(f"{len(msg.name)} names but {len(msg.effort)} efforts")
+    if len(msg.name) != len(expected):
+        raise MessageError(f"{len(msg.name)} actuators, expected {len(expected)}")
+    index = {n: i for i, n in enumerate(expected)}
+    tau = np.full(len(expected), np.nan)
+    for name, value in zip(msg.name, msg.effort):
+        if name not in index:
+            raise MessageError(f"unknown actuator {name!r}")
+        if not math.isfinite(value):
+            raise MessageError(f"effort of {name} is not finite ({value})")
+        tau[index[name]] = value
+    if np.isnan(tau).any():
+        raise MessageError("an actuator is named twice")
+    return tau
+
+
+# ---- measured state ------------------------------------------------------------------------------
+
+
+def joint_state_msg(layout: TaskLayout, ns: int, q_j: np.ndarray, v_j: np.ndarray, tau_j: np.ndarray) -> JointState:
+    msg = JointState()
+    msg.header.stamp = to_stamp(ns)
+    msg.header.frame_id = BASE_FRAME
+    msg.name = list(layout.joint_names)
+    msg.position = q_j.tolist()
+    msg.velocity = v_j.tolist()
+    msg.effort = tau_j.tolist()
+    return msg
+
+
+def odom_msg(ns: int, q_base: np.ndarray, v_base: np.ndarray) -> Odometry:
+    msg = Odometry()
+    msg.header.stamp = to_stamp(ns)
+    msg.header.frame_id = WORLD_FRAME
+    msg.child_frame_id = BASE_FRAME  # the twist is in the base frame, as Pinocchio's v
+    p, o = msg.pose.pose.position, msg.pose.pose.orientation
+    p.x, p.y, p.z = (float(x) for x in q_base[0:3])
+    o.x, o.y, o.z, o.w = (float(x) for x in q_base[3:7])
+    lin, ang = msg.twist.twist.linear, msg.twist.twist.angular
+    lin.x, lin.y, lin.z = (float(x) for x in v_base[0:3])
+    ang.x, ang.y, ang.z = (float(x) for x in v_base[3:6])
+    return msg
+
+
+def state_from_msgs(layout: TaskLayout, js: JointState, odom: Odometry) -> tuple[np.ndarray, np.ndarray]:
+    """Pinocchio's (q, v) from the plant's joint states and base odometry."""
+    if list(js.name) != list(layout.joint_names):
+        index = {n: i for i, n in enumerate(js.name)}
+        missing = [n for n in layout.joint_names if n not in index]
+        if missing:
+            raise MessageError(f"joint states lack {missing}")
+        order = [index[n] for n in layout.joint_names]
+    else:
+        order = list(range(len(layout.joint_names)))
+    pos, vel = np.asarray(js.position), np.asarray(js.velocity)
+    if len(pos) != len(js.name) or len(vel) != len(js.name):
+        raise MessageError("joint states: position and velocity must have one value per name")
+    p, o = odom.pose.pose.position, odom.pose.pose.orientation
+    lin, ang = odom.twist.twist.linear, odom.twist.twist.angular
+    q = np.concatenate([[p.x, p.y, p.z, o.x, o.y, o.z, o.w], pos[order]])
+    v = np.concatenate([[lin.x, lin.y, lin.z, ang.x, ang.y, ang.z], vel[order]])
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+        raise MessageError("state is not finite")
+    return q, v
+
+
+def pose_msg(ns: int, frame: str, position: np.ndarray, quat_xyzw: np.ndarray) -> PoseStamped:
+    msg = PoseStamped()
+    msg.header.stamp = to_stamp(ns)
+    msg.header.frame_id = frame
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(x) for x in position)
+    o = msg.pose.orientation
+    o.x, o.y, o.z, o.w = (float(x) for x in quat_xyzw)
+    return msg
+
+
+def wrench_msg(ns: int, force: np.ndarray) -> WrenchStamped:
+    msg = WrenchStamped()
+    msg.header.stamp = to_stamp(ns)
+    msg.header.frame_id = WORLD_FRAME
+    msg.wrench.force.x, msg.wrench.force.y, msg.wrench.force.z = (float(x) for x in force)
+    return msg
+
+
+# ---- task-space vectors ----------------------------------------------------------------------------
+
+
+def task_vector_msg(layout: TaskLayout, ns: int, position: np.ndarray | None, velocity: np.ndarray | None) -> JointState:
+    """A stamped pair of task vectors (mu, mudot) named by task coordinate; empty when None."""
+    msg = JointState()
+    msg.header.stamp = to_stamp(ns)
+    msg.header.frame_id = WORLD_FRAME
+    if position is not None and velocity is not None:
+        msg.name = task_names(layout)
+        msg.position = [float(x) for x in position]
+        msg.velocity = [float(x) for x in velocity]
+    return msg
+
+
+def parse_task_vector(layout: TaskLayout, msg: JointState) -> np.ndarray | None:
+    """[position; velocity] (2 n_task), or None for an empty message."""
+    if not msg.name:
+        return None
+    if list(msg.name) != task_names(layout):
+        raise MessageError("task coordinates do not match this robot")
+    y = np.concatenate([msg.position, msg.velocity])
+    if y.shape != (2 * layout.n_task,) or not np.all(np.isfinite(y)):
+        raise MessageError("task vector has the wrong size or is not finite")
+    return y
+
+
+def matrix_msg(A: np.ndarray, row_label: str, col_label: str) -> Float64MultiArray:
+    msg = Float64MultiArray()
+    rows, cols = A.shape
+    msg.layout.dim = [
+        MultiArrayDimension(label=row_label, size=rows, stride=rows * cols),
+        MultiArrayDimension(label=col_label, size=cols, stride=cols),
+    ]
+    msg.data = A.ravel().tolist()
+    return msg
+
+
+def vector_msg(x: np.ndarray, label: str) -> Float64MultiArray:
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label=label, size=len(x), stride=len(x))]
+    msg.data = [float(v) for v in x]
+    return msg
+
+
+# ---- reference ------------------------------------------------------------------------------------
+
+
+def reference_msg(layout: TaskLayout, ns: int, dt_ns: int, mu: np.ndarray, mud: np.ndarray, mudd: np.ndarray) -> JointTrajectory:
+    msg = JointTrajectory()
+    msg.header.stamp = to_stamp(ns)
+    msg.header.frame_id = WORLD_FRAME
+    msg.joint_names = task_names(layout)
+    for k in range(len(mu)):
+        pt = JointTrajectoryPoint()
+        pt.positions = mu[k].tolist()
+        pt.velocities = mud[k].tolist()
+        pt.accelerations = mudd[k].tolist()
+        d = k * dt_ns
+        pt.time_from_start.sec, pt.time_from_start.nanosec = d // 1_000_000_000, d % 1_000_000_000
+        msg.points.append(pt)
+    return msg
+
+
+def parse_reference(layout: TaskLayout, msg: JointTrajectory) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    if list(msg.joint_names) != task_names(layout):
+        raise MessageError("reference coordinates do not match this robot")
+    mu = np.array([p.positions for p in msg.points])
+    mud = np.array([p.velocities for p in msg.points])
+    mudd = np.array([p.accelerations for p in msg.points])
+    shape = (len(msg.points), layout.n_task)
+    if not msg.points or mu.shape != shape or mud.shape != shape or mudd.shape != shape:
+        raise MessageError("reference points have the wrong size")
+    return mu, mud, mudd
+
+
+# ---- diagnostics ----------------------------------------------------------------------------------
+
+
+def diagnostics_msg(ns: int, name: str, level: int, message: str, values: Sequence[tuple[str, object]]) -> DiagnosticArray:
+    msg = DiagnosticArray()
+    msg.header.stamp = to_stamp(ns)
+    msg.header.frame_id = BASE_FRAME
+    st = DiagnosticStatus(level=bytes([level]), name=name, message=message, hardware_id="pnmpc")
+    st.values = [KeyValue(key=k, value=repr(v) if isinstance(v, float) else str(v)) for k, v in values]
+    msg.status = [st]
+    return msg

@@ -1,0 +1,151 @@
+"""Start the suite: every node its own process, one params file, a live status line.
+
+``pnmpc start`` and ``scripts/start.py`` are this module. It waits until every node it
+started is visible in the ROS graph, prints sim time, tracking error, solve time and
+fallbacks, and stops everything cleanly at the end of ``--duration`` or on Ctrl-C (exit 0).
+If a node dies, it says which, stops the rest and exits 1 within a second.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from pnmpc_core.description import default_config_dir
+
+from . import ensure_ros_environment
+from .topology import NODES, PLANT
+
+WAIT_FOR_GRAPH_S = 60.0
+STOP_GRACE_S = 5.0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    cfg = default_config_dir()
+    ap = argparse.ArgumentParser(prog="pnmpc start", description=__doc__.splitlines()[0])
+    ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
+    ap.add_argument("--duration", type=float, default=10.0, help="simulated seconds; 0 runs until Ctrl-C")
+    ap.add_argument("--controller", choices=("pnmpc", "pnmpc1", "nmpc", "passivity"), default=None,
+                    help="override the params file's variant")  # fmt: skip
+    ap.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: the environment's, else 0)")
+    ap.add_argument("--localhost-only", action="store_true", help="limit DDS discovery to this machine")
+    ap.add_argument("--nodes", nargs="+", choices=NODES, default=list(NODES),
+                    help="start only these nodes (the others run on other hosts)")  # fmt: skip
+    ap.add_argument("--params-file", default=str(cfg / "suite.yaml"), help="ROS 2 params file")
+    ap.add_argument("--quiet", action="store_true", help="no status line")
+    return ap
+
+
+def _node_command(name: str, args: argparse.Namespace) -> list[str]:
+    cmd = [sys.executable, "-m", "pnmpc_ros.node", name, "--ros-args", "--params-file", args.params_file,
+           "-p", f"mode:={args.mode}"]  # fmt: skip
+    if name == PLANT:
+        cmd += ["-p", f"duration_s:={float(args.duration)}"]
+    if name == "pnmpc_controller" and args.controller:
+        cmd += ["-p", f"variant:={args.controller}"]
+    return cmd
+
+
+class Suite:
+    def __init__(self, args: argparse.Namespace) -> None:
+        self.args = args
+        self.env = dict(os.environ)
+        if args.domain_id is not None:
+            self.env["ROS_DOMAIN_ID"] = str(args.domain_id)
+        if args.localhost_only:
+            self.env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        self.procs: dict[str, subprocess.Popen[bytes]] = {}
+
+    def start(self) -> None:
+        for name in self.args.nodes:
+            self.procs[name] = subprocess.Popen(_node_command(name, self.args), env=self.env,
+                                                stdin=subprocess.DEVNULL, start_new_session=True)  # fmt: skip
+
+    def dead(self) -> list[tuple[str, int]]:
+        return [(n, p.returncode) for n, p in self.procs.items() if p.poll() is not None]
+
+    def stop(self) -> None:
+        for p in self.procs.values():
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+        deadline = time.monotonic() + STOP_GRACE_S
+        for p in self.procs.values():
+            try:
+                p.wait(timeout=max(0.0, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if not Path(args.params_file).is_file():
+        print(f"pnmpc start: error: --params-file {args.params_file}: no such file", file=sys.stderr)
+        return 2
+    if args.duration < 0:
+        print("pnmpc start: error: --duration must be >= 0", file=sys.stderr)
+        return 2
+    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
+        print("pnmpc start: error: --domain-id must be in 0..232", file=sys.stderr)
+        return 2
+    suite = Suite(args)
+    os.environ.update({k: v for k, v in suite.env.items() if k.startswith("ROS_")})
+    ensure_ros_environment()
+    import rclpy
+
+    from .monitor import Monitor
+
+    suite.start()
+    rclpy.init()
+    monitor = Monitor(set(args.nodes))
+    code = 0
+    try:
+        t0 = time.monotonic()
+        while not monitor.all_up():
+            monitor.spin_once(0.05)
+            if suite.dead():
+                break
+            if time.monotonic() - t0 > WAIT_FOR_GRAPH_S:
+                print(f"pnmpc start: nodes not visible after {WAIT_FOR_GRAPH_S:.0f} s: "
+                      f"{sorted(monitor.missing())}", file=sys.stderr)  # fmt: skip
+                code = 1
+                break
+        else:
+            print(f"pnmpc start: {len(args.nodes)} nodes up ({', '.join(args.nodes)}), mode {args.mode}, "
+                  f"domain {suite.env.get('ROS_DOMAIN_ID', '0')}", flush=True)  # fmt: skip
+        last_line = 0.0
+        tty = sys.stdout.isatty() and not args.quiet
+        while code == 0:
+            monitor.spin_once(0.05)
+            dead = suite.dead()
+            if dead:
+                names = ", ".join(f"{n} (exit {rc})" for n, rc in dead)
+                print(f"\npnmpc start: node died: {names}; stopping the rest", file=sys.stderr, flush=True)
+                code = 1
+                break
+            now = time.monotonic()
+            if not args.quiet and now - last_line >= (0.2 if tty else 1.0):
+                end = "\r" if tty else "\n"
+                print(monitor.status_line(), end=end, flush=True)
+                last_line = now
+            if args.duration and PLANT in args.nodes and monitor.sim_time >= args.duration - 1e-9:
+                break
+    except KeyboardInterrupt:
+        pass
+    finally:
+        if not args.quiet:
+            print("\n" + monitor.status_line(), flush=True)
+        monitor.destroy_node()
+        rclpy.try_shutdown()
+        suite.stop()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

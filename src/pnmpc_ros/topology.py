@@ -1,0 +1,99 @@
+"""The one place that names every node, topic, message type, rate and QoS of the suite.
+
+Like an F Prime topology file or a cFS message-ID table: nodes never spell a topic name or a
+QoS themselves, they look it up here. ``docs/topics.md`` is this table, rendered.
+Only standard types of ROS 2 common_interfaces are used, so a stock Jazzy install can
+``ros2 topic echo`` every topic.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+#: Reliable, keep the last 10: the lockstep loop must not lose a sample.
+RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE)  # fmt: skip
+#: Latched: a late joiner still gets the robot's description.
+LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)  # fmt: skip
+#: /clock as rclpy's time source expects it.
+CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
+                   durability=DurabilityPolicy.VOLATILE)  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Topic:
+    name: str
+    type: str  # package/msg/Type
+    publisher: str  # node name
+    rate: str  # human-readable
+    qos: QoSProfile
+    description: str
+
+    @property
+    def qos_name(self) -> str:
+        return {id(RELIABLE): "reliable, keep last 10", id(LATCHED): "reliable, transient local, keep last 1",
+                id(CLOCK): "best effort, keep last 1"}[id(self.qos)]  # fmt: skip
+
+
+PLANT = "plant_simulator"
+PROCESS = "process_model"
+KINEMATICS = "kinematics"
+CONTROLLER = "pnmpc_controller"
+REFERENCE = "reference_generator"
+NODES: tuple[str, ...] = (PLANT, PROCESS, KINEMATICS, CONTROLLER, REFERENCE)
+
+SAMPLE = "every control sample (500 Hz)"
+
+COMMAND = Topic("/pnmpc/command", "sensor_msgs/msg/JointState", CONTROLLER, SAMPLE, RELIABLE,
+                "actuator command: effort of base_force_x..base_torque_z (base frame) and of every joint")
+JOINT_STATES = Topic("/joint_states", "sensor_msgs/msg/JointState", PLANT, SAMPLE, RELIABLE,
+                     "joint encoders: angle, rate, applied torque")
+BASE_ODOM = Topic("/base/odom", "nav_msgs/msg/Odometry", PLANT, SAMPLE, RELIABLE,
+                  "star tracker and gyros: base pose (world) and twist (base frame)")
+CONTACT = Topic("/contact/wrench", "geometry_msgs/msg/WrenchStamped", PLANT, SAMPLE, RELIABLE,
+                "force of the payload on the sliding end effector (world)")
+CLOCK_TOPIC = Topic("/clock", "rosgraph_msgs/msg/Clock", PLANT, SAMPLE, CLOCK, "simulation time")
+MODEL_OUTPUT = Topic("/process_model/output", "sensor_msgs/msg/JointState", PROCESS, SAMPLE, RELIABLE,
+                     "y_m = [mu; mudot] of the nominal model, per task coordinate (position = mu, velocity = mudot)")
+BIAS = Topic("/process_model/bias", "sensor_msgs/msg/JointState", PROCESS, SAMPLE, RELIABLE,
+             "d = y - y_m (eq 12), per task coordinate; empty at the first sample")
+TASK_STATE = Topic("/task/state", "sensor_msgs/msg/JointState", KINEMATICS, SAMPLE, RELIABLE,
+                   "mu (position) and mudot (velocity) per task coordinate")
+JACOBIAN = Topic("/task/jacobian", "std_msgs/msg/Float64MultiArray", KINEMATICS, SAMPLE, RELIABLE,
+                 "J (rows task coordinates, columns nu), row-major, layout filled in")
+JDOT_V = Topic("/task/jdot_v", "std_msgs/msg/Float64MultiArray", KINEMATICS, SAMPLE, RELIABLE, "Jdot nu")
+REFERENCE_TOPIC = Topic("/reference/trajectory", "trajectory_msgs/msg/JointTrajectory", REFERENCE, SAMPLE, RELIABLE,
+                        "mu_r, mudot_r, mudd_r over the next horizon, one point per sample")
+DIAGNOSTICS = Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", CONTROLLER, SAMPLE, RELIABLE,
+                    "V, supply rate, passivity margin, solver status, iterations, solve time, fallback")
+PLANT_DIAGNOSTICS = Topic("/plant/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", PLANT, "1 Hz (wall)", RELIABLE,
+                          "commands received, rejected (and why), late; steps taken")
+ROBOT_DESCRIPTION = Topic("/robot_description", "std_msgs/msg/String", KINEMATICS, "once, latched", LATCHED,
+                          "the URDF (the same text Pinocchio and MuJoCo load)")
+MARKERS = Topic("/robot_markers", "visualization_msgs/msg/MarkerArray", KINEMATICS, "25 Hz (sim)", RELIABLE,
+                "the paper's prisms, posed, for rviz2 and Foxglove")
+
+
+def ee_pose_topic(arm: str) -> Topic:
+    return Topic(f"/{arm}/ee_pose", "geometry_msgs/msg/PoseStamped", PLANT, SAMPLE, RELIABLE,
+                 f"pose of {arm}_ee (world)")  # fmt: skip
+
+
+STATIC_TOPICS: tuple[Topic, ...] = (
+    COMMAND, JOINT_STATES, BASE_ODOM, CONTACT, CLOCK_TOPIC, MODEL_OUTPUT, BIAS, TASK_STATE, JACOBIAN, JDOT_V,
+    REFERENCE_TOPIC, DIAGNOSTICS, PLANT_DIAGNOSTICS, ROBOT_DESCRIPTION, MARKERS,
+)  # fmt: skip
+
+
+def all_topics(arm_names: tuple[str, ...] = ("left", "right")) -> tuple[Topic, ...]:
+    return STATIC_TOPICS + tuple(ee_pose_topic(a) for a in arm_names)
+
+
+WORLD_FRAME = "world"
+BASE_FRAME = "base_link"
+BASE_COMMAND_NAMES: tuple[str, ...] = (
+    "base_force_x", "base_force_y", "base_force_z", "base_torque_x", "base_torque_y", "base_torque_z",
+)  # fmt: skip
