@@ -212,10 +212,17 @@ def build_parser() -> argparse.ArgumentParser:
                       default=["pnmpc", "pnmpc1", "nmpc", "passivity"])  # fmt: skip
     common(cmp_)
     cmp_.set_defaults(func=cmd_compare)
+
+    sub.add_parser("start", help="start the ROS 2 node suite (pnmpc start --help)", add_help=False)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["start"]:  # the start script has its own parser (and ROS imports)
+        from .start import main as start_main
+
+        return start_main(argv[1:])
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from collections import OrderedDict
+from collections import OrderedDict, deque
 from pathlib import Path
 from typing import Any
 
@@ -178,7 +178,7 @@ class PlantSimulator(SuiteNode):
         self.p_contact = self.pub(topo.CONTACT, WrenchStamped)
         self.p_clock = self.pub(topo.CLOCK_TOPIC, Clock)
         self.p_diag = self.pub(topo.PLANT_DIAGNOSTICS, DiagnosticArray)
-        self._pending: JointState | None = None
+        self._pending: deque[JointState] = deque(maxlen=HISTORY)  # every arrival is validated and counted
         self.create_subscription(JointState, topo.COMMAND.name, self._store_command, topo.COMMAND.qos)
         self.k = 0  # sample index
         self.counts = {"received": 0, "rejected": 0, "late": 0, "steps": 0}
@@ -197,7 +197,7 @@ class PlantSimulator(SuiteNode):
         return self.k * self.Ts_ns
 
     def _store_command(self, msg: JointState) -> None:
-        self._pending = msg
+        self._pending.append(msg)
         if self.mode == "lockstep":
             self.wake.trigger()
 
@@ -214,21 +214,22 @@ class PlantSimulator(SuiteNode):
         self._sent_at = time.monotonic()
 
     def _take_command(self) -> int | None:
-        """Validate the pending command: its stamp, or None if there was none or it was bad."""
-        msg, self._pending = self._pending, None
-        if msg is None:
-            return None
-        self.counts["received"] += 1
-        try:
-            tau = m.parse_command(self.layout, msg)
-        except m.MessageError as exc:
-            self.counts["rejected"] += 1
-            self.last_reject = str(exc)
-            if self.on_bad == "safe":
-                self.tau = np.zeros_like(self.tau)
-            return None
-        self.tau = tau
-        return m.from_stamp(msg.header.stamp)
+        """Validate every pending command; the stamp of the last valid one, or None."""
+        stamp = None
+        while self._pending:
+            msg = self._pending.popleft()
+            self.counts["received"] += 1
+            try:
+                tau = m.parse_command(self.layout, msg)
+            except m.MessageError as exc:
+                self.counts["rejected"] += 1
+                self.last_reject = str(exc)
+                if self.on_bad == "safe":
+                    self.tau = np.zeros_like(self.tau)
+                continue
+            self.tau = tau
+            stamp = m.from_stamp(msg.header.stamp)
+        return stamp
 
     def _advance(self) -> None:
         self.plant.set_command(self.tau)

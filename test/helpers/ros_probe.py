@@ -1,0 +1,105 @@
+"""A separate rclpy process that looks at a running suite, for the tests.
+
+python ros_probe.py OUT.json --seconds S [--publish-bad-commands]
+
+Records the graph (node names, topics and types), message counts per topic, and the left
+end effector's poses by stamp; optionally publishes malformed commands. Writes JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import pnmpc_ros  # noqa: F401  (sets up the ROS environment)
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import JointState
+from std_msgs.msg import String
+
+from pnmpc_ros import topology as topo
+from pnmpc_ros.messages import from_stamp
+
+TYPES = {
+    "sensor_msgs/msg/JointState": JointState,
+    "geometry_msgs/msg/PoseStamped": PoseStamped,
+    "diagnostic_msgs/msg/DiagnosticArray": DiagnosticArray,
+    "std_msgs/msg/String": String,
+}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("out")
+    ap.add_argument("--seconds", type=float, default=5.0)
+    ap.add_argument("--publish-bad-commands", action="store_true")
+    ap.add_argument("--until-sim-time", type=float, default=0.0)
+    args = ap.parse_args()
+    rclpy.init()
+    node = Node("test_probe")
+    counts: dict[str, int] = {}
+    first_last: dict[str, list[float]] = {}
+    ee: dict[int, list[float]] = {}
+    plant_diag: list[dict[str, str]] = []
+    joint_finite = [True]
+    sim_time = [0.0]
+
+    def counter(name: str):
+        def cb(msg) -> None:  # noqa: ANN001
+            counts[name] = counts.get(name, 0) + 1
+            now = time.monotonic()
+            first_last.setdefault(name, [now, now])[1] = now
+            if name == "/left/ee_pose":
+                p = msg.pose.position
+                ee[from_stamp(msg.header.stamp)] = [p.x, p.y, p.z]
+            if name == topo.PLANT_DIAGNOSTICS.name:
+                plant_diag.append({kv.key: kv.value for kv in msg.status[0].values})
+            if name == topo.JOINT_STATES.name:
+                joint_finite[0] &= all(x == x and abs(x) < 1e30 for x in list(msg.position) + list(msg.velocity))
+                sim_time[0] = max(sim_time[0], from_stamp(msg.header.stamp) * 1e-9)
+
+        return cb
+
+    watched = [topo.JOINT_STATES, topo.ee_pose_topic("left"), topo.COMMAND, topo.DIAGNOSTICS,
+               topo.PLANT_DIAGNOSTICS, topo.BIAS, topo.TASK_STATE, topo.ROBOT_DESCRIPTION]  # fmt: skip
+    for t in watched:
+        node.create_subscription(TYPES[t.type], t.name, counter(t.name), t.qos)
+    bad_pub = node.create_publisher(JointState, topo.COMMAND.name, topo.COMMAND.qos)
+    t0 = time.monotonic()
+    sent_bad = False
+    while time.monotonic() - t0 < args.seconds:
+        rclpy.spin_once(node, timeout_sec=0.05)
+        if args.until_sim_time and sim_time[0] >= args.until_sim_time - 1e-9:
+            break
+        if args.publish_bad_commands and not sent_bad and bad_pub.get_subscription_count() > 0 and time.monotonic() - t0 > 2.0:
+            from pnmpc_core.model import RobotModel
+            from pnmpc_core.description import default_config_dir
+            from pnmpc_ros.messages import command_msg
+
+            layout = RobotModel.from_yaml(default_config_dir() / "robot.yaml").layout
+            good = command_msg(layout, 0, [0.0] * layout.n_v)
+            bad = []
+            m1 = command_msg(layout, 0, [0.0] * layout.n_v); m1.effort[7] = float("nan"); bad.append(m1)
+            m2 = command_msg(layout, 0, [0.0] * layout.n_v); m2.effort[0] = float("inf"); bad.append(m2)
+            m3 = command_msg(layout, 0, [0.0] * layout.n_v); m3.name = m3.name[:-1]; m3.effort = m3.effort[:-1]; bad.append(m3)
+            m4 = command_msg(layout, 0, [0.0] * layout.n_v); m4.name[8] = "elbow_of_nobody"; bad.append(m4)
+            for b in bad:
+                bad_pub.publish(b)
+            sent_bad = True
+            del good
+    graph = {"nodes": sorted(node.get_node_names()),
+             "topics": {n: t for n, t in node.get_topic_names_and_types()}}
+    rates = {k: (counts[k] - 1) / (v[1] - v[0]) if v[1] > v[0] else 0.0 for k, v in first_last.items()}
+    json.dump({"graph": graph, "counts": counts, "rates_per_wall_s": rates, "ee": ee,
+               "plant_diag": plant_diag[-1] if plant_diag else {}, "joint_finite": joint_finite[0],
+               "sim_time": sim_time[0], "sent_bad": sent_bad}, open(args.out, "w"))
+    node.destroy_node()
+    rclpy.shutdown()
+
+
+if __name__ == "__main__":
+    main()

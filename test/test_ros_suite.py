@@ -1,0 +1,148 @@
+"""The node suite over real DDS: separate processes, a ROS_DOMAIN_ID of its own, localhost only."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from conftest import CONFIG
+from plant_sim.plant import load_plant_settings
+from pnmpc_core.controller import load_controller_settings
+from pnmpc_core.model import RobotModel
+from pnmpc_ros import topology as topo
+from pnmpc_ros.offline import run_scenario
+
+PNMPC = shutil.which("pnmpc") or str(Path(sys.executable).with_name("pnmpc"))
+PROBE = Path(__file__).parent / "helpers" / "ros_probe.py"
+DOMAIN = 100 + os.getpid() % 100
+
+
+def _env(domain: int) -> dict[str, str]:
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(domain)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    return env
+
+
+def _start(domain: int, *args: str) -> subprocess.Popen[str]:
+    return subprocess.Popen([PNMPC, "start", "--domain-id", str(domain), "--localhost-only", *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)  # fmt: skip
+
+
+def _probe(domain: int, out: Path, *args: str) -> subprocess.Popen[str]:
+    return subprocess.Popen([sys.executable, str(PROBE), str(out), *args], env=_env(domain),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+
+
+def _node_processes() -> list[str]:
+    r = subprocess.run(["pgrep", "-af", "pnmpc_ros.node"], capture_output=True, text=True)
+    return [line for line in r.stdout.splitlines() if "pgrep" not in line]
+
+
+def _wait_line(proc: subprocess.Popen[str], text: str, timeout: float) -> None:
+    t0 = time.monotonic()
+    assert proc.stdout is not None
+    while time.monotonic() - t0 < timeout:
+        line = proc.stdout.readline()
+        if text in line:
+            return
+        if proc.poll() is not None:
+            break
+    raise AssertionError(f"never printed {text!r}; stderr: {proc.stderr.read() if proc.stderr else ''}")
+
+
+@pytest.fixture(scope="module")
+def lockstep_run(tmp_path_factory):
+    """One lockstep run of 0.6 s of the paper scenario, watched by a separate rclpy process."""
+    tmp = tmp_path_factory.mktemp("suite")
+    domain = DOMAIN
+    out = tmp / "probe.json"
+    probe = _probe(domain, out, "--seconds", "120", "--until-sim-time", "0.6")
+    time.sleep(1.0)
+    suite = _start(domain, "--duration", "0.6", "--quiet")
+    code = suite.wait(timeout=150)
+    probe.wait(timeout=150)
+    return {"code": code, "stderr": suite.stderr.read(), "probe": json.loads(out.read_text()),
+            "left_over": _node_processes()}  # fmt: skip
+
+
+def test_suite_shows_its_five_nodes_and_typed_topics_in_the_ros_graph(lockstep_run) -> None:
+    assert lockstep_run["code"] == 0, lockstep_run["stderr"]
+    p = lockstep_run["probe"]
+    for name in topo.NODES:
+        assert name in p["graph"]["nodes"]
+    topics = p["graph"]["topics"]
+    for t in topo.all_topics():
+        assert t.name in topics, t.name
+        assert t.type in topics[t.name]
+    for name in (topo.JOINT_STATES.name, "/left/ee_pose", topo.COMMAND.name, topo.DIAGNOSTICS.name, topo.BIAS.name,
+                 topo.TASK_STATE.name, topo.ROBOT_DESCRIPTION.name):  # fmt: skip
+        assert p["counts"].get(name, 0) >= 1, name
+    # every sample of the run was seen once per sample topic (0.6 s at 2 ms: 301 samples)
+    assert 250 <= p["counts"][topo.JOINT_STATES.name] <= 320
+
+
+def test_lockstep_run_reproduces_the_offline_simulation(lockstep_run, model: RobotModel) -> None:
+    ee = {int(k): np.array(v) for k, v in lockstep_run["probe"]["ee"].items()}
+    settings = load_controller_settings(CONFIG / "controller.yaml")
+    import dataclasses
+
+    offline = run_scenario(model, load_plant_settings(CONFIG / "plant.yaml"),
+                           dataclasses.replace(settings, deadline_s=0.0), controller="pnmpc", duration_s=0.6)  # fmt: skip
+    t, pos = offline.arrays["t"], offline.arrays["ee_position"]
+    by_stamp = {int(round(tk * 1e9)): pk for tk, pk in zip(t, pos)}
+    common = sorted(set(ee) & set(by_stamp))
+    assert len(common) >= 250
+    err = max(np.abs(ee[k] - by_stamp[k]).max() for k in common)
+    assert err <= 1e-6, err
+    # and the run did move: the end effector closed most of the 0.2 m gap
+    assert np.linalg.norm(ee[common[-1]] - ee[common[0]]) > 0.1
+
+
+def test_clean_shutdown_leaves_no_process_behind(lockstep_run) -> None:
+    assert lockstep_run["left_over"] == []
+
+
+def test_plant_rejects_malformed_commands_and_never_integrates_them(tmp_path) -> None:
+    domain = DOMAIN + 1
+    out = tmp_path / "probe.json"
+    suite = _start(domain, "--nodes", topo.PLANT, "--duration", "0", "--quiet")
+    _wait_line(suite, "nodes up", 60)
+    probe = _probe(domain, out, "--seconds", "6", "--publish-bad-commands")
+    probe.wait(timeout=60)
+    suite.send_signal(signal.SIGINT)  # Ctrl-C
+    assert suite.wait(timeout=30) == 0
+    p = json.loads(out.read_text())
+    assert p["sent_bad"]
+    d = p["plant_diag"]
+    assert d["rejected"] == "4", d
+    assert d["steps"] == "0"  # no valid command for sample 0: the plant did not move
+    assert "not finite" in d["last_rejection"] or "unknown" in d["last_rejection"] or "actuators" in d["last_rejection"]
+    assert p["joint_finite"] and p["sim_time"] == 0.0
+    assert _node_processes() == []
+
+
+def test_a_killed_node_is_reported_and_the_rest_stopped(tmp_path) -> None:
+    domain = DOMAIN + 2
+    suite = _start(domain, "--duration", "0", "--quiet")
+    _wait_line(suite, "nodes up", 90)
+    r = subprocess.run(["pgrep", "-f", f"pnmpc_ros.node {topo.CONTROLLER}"], capture_output=True, text=True)
+    pid = int(r.stdout.split()[0])
+    t0 = time.monotonic()
+    os.kill(pid, signal.SIGKILL)
+    code = suite.wait(timeout=30)
+    elapsed = time.monotonic() - t0
+    err = suite.stderr.read()
+    assert code == 1
+    assert f"node died: {topo.CONTROLLER}" in err
+    assert elapsed < 1.0 + 0.5, elapsed  # detection within 1 s, plus the others' shutdown
+    assert _node_processes() == []
