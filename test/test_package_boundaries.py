@@ -62,3 +62,10 @@ def test_ros_wheels_work_without_sourcing_a_setup_file(tmp_path) -> None:
     assert r.returncode == 0, r.stderr
     lines = r.stdout.split()
     assert lines[0].endswith("share/sensor_msgs") and lines[-1] == "rmw_fastrtps_cpp"
+
+
+def test_topics_doc_matches_the_topology() -> None:
+    from pnmpc_ros.topics_doc import render
+
+    doc = Path(__file__).resolve().parents[1] / "docs" / "topics.md"
+    assert doc.read_text() == render(), "regenerate: python -m pnmpc_ros.topics_doc > docs/topics.md"

@@ -146,3 +146,33 @@ def test_a_killed_node_is_reported_and_the_rest_stopped(tmp_path) -> None:
     assert f"node died: {topo.CONTROLLER}" in err
     assert elapsed < 1.0 + 0.5, elapsed  # detection within 1 s, plus the others' shutdown
     assert _node_processes() == []
+
+
+def test_parameters_can_be_read_and_weights_changed_while_running(tmp_path) -> None:
+    domain = DOMAIN + 3
+    suite = _start(domain, "--nodes", topo.CONTROLLER, "--duration", "0", "--quiet")
+    _wait_line(suite, "nodes up", 60)
+    out = tmp_path / "params.json"
+    r = subprocess.run([sys.executable, str(PROBE.with_name("param_probe.py")), str(out), f"/{topo.CONTROLLER}"],
+                       env=_env(domain), capture_output=True, text=True, timeout=90)  # fmt: skip
+    suite.send_signal(signal.SIGINT)
+    assert suite.wait(timeout=30) == 0
+    assert r.returncode == 0, r.stderr
+    p = json.loads(out.read_text())
+    assert p["values"]["variant"] == "pnmpc" and p["values"]["horizon"] == 10 and p["values"]["mode"] == "lockstep"
+    assert p["values"]["use_sim_time"] is True
+    assert p["set"]["weights.velocity=5.0"]["ok"]
+    assert not p["set"]["weights.velocity=-1.0"]["ok"] and "velocity" in p["set"]["weights.velocity=-1.0"]["reason"]
+    assert not p["set"]["horizon=20"]["ok"]  # structural: read-only after start
+    assert p["values"]["weights.velocity_after"] == 5.0
+
+
+@pytest.mark.parametrize("param, message", [
+    ("horizon:=0", "parameter horizon: must be >= 1"),
+    ("variant:=lqr", "parameter variant: must be one of"),
+])  # fmt: skip
+def test_a_node_refuses_to_start_on_a_bad_parameter_and_names_it(param: str, message: str) -> None:
+    r = subprocess.run([sys.executable, "-m", "pnmpc_ros.node", topo.CONTROLLER, "--ros-args", "-p", param],
+                       env=_env(DOMAIN + 4), capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert r.returncode == 2
+    assert message in r.stderr and "Traceback" not in r.stderr

@@ -40,6 +40,7 @@ from pnmpc_core.errors import PnmpcError
 from pnmpc_core.model import RobotModel, task_kinematics
 from pnmpc_core.process_model import ProcessModel, bias
 from pnmpc_core.reference import make_reference
+from pnmpc_core.settings import SettingsValueError
 from pnmpc_core.urdf import PAYLOAD_LINK
 
 from . import messages as m
@@ -418,8 +419,8 @@ class ControllerNode(SuiteNode):
                 values[p.name.split(".")[1]] = float(p.value)
         try:
             w = WeightSettings(**values)
-        except (ValueError, TypeError) as exc:
-            return SetParametersResult(successful=False, reason=f"{exc}")
+        except SettingsValueError as exc:
+            return SetParametersResult(successful=False, reason=f"weights.{exc.key}: {exc.message}")
         self._new_weights = w
         return SetParametersResult(successful=True)
 

@@ -1,0 +1,65 @@
+"""Render the topology as docs/topics.md: ``python -m pnmpc_ros.topics_doc > docs/topics.md``."""
+
+from __future__ import annotations
+
+import sys
+
+from . import topology as topo
+
+
+def render() -> str:
+    lines = [
+        "# Nodes and topics",
+        "",
+        "Generated from `src/pnmpc_ros/topology.py` (`python -m pnmpc_ros.topics_doc > docs/topics.md`);",
+        "a test checks that this file matches it. Every type is a standard one of ROS 2 common_interfaces.",
+        "",
+        "## Nodes",
+        "",
+        "| node | role (the paper's CSCI) |",
+        "|---|---|",
+        f"| `{topo.PLANT}` | the robot and spacecraft plant (MuJoCo): actuators in, sensors and `/clock` out |",
+        f"| `{topo.PROCESS}` | the process model of Fig. 2B: nominal dynamics driven by the same commands, bias d = y - y_m |",
+        f"| `{topo.KINEMATICS}` | forward kinematics, Jacobian and Jacobian rate; the URDF and the markers |",
+        f"| `{topo.CONTROLLER}` | the PNMPC (or PNMPC1, NMPC, the passivity law) |",
+        f"| `{topo.REFERENCE}` | the eq 23 reference over the horizon ahead |",
+        "",
+        "## Topics",
+        "",
+        "| topic | type | publisher | subscribers | rate | QoS | content |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for t in topo.all_topics():
+        subs = ", ".join(f"`{s}`" for s in t.subscribers) or "(users, recorder)"
+        lines.append(f"| `{t.name}` | `{t.type}` | `{t.publisher}` | {subs} | {t.rate} | {t.qos_name} | {t.description} |")
+    lines += [
+        "",
+        "## The loop",
+        "",
+        "```",
+        "  plant_simulator --/joint_states, /base/odom--> process_model --/process_model/bias------+",
+        "        ^   |                                      |                                      v",
+        "        |   +--/joint_states, /base/odom--> reference_generator --/reference/trajectory--> pnmpc_controller",
+        "        |   +--/joint_states, /base/odom--> kinematics --> /task/*, /robot_markers    ^        |",
+        "        |   +--/joint_states, /base/odom--------------------------------------------+        |",
+        "        +------------------------------------- /pnmpc/command ------------------------------+",
+        "```",
+        "",
+        "Samples are matched by header stamp (simulation time in nanoseconds). In `lockstep` mode the",
+        "plant advances one sample only when the command stamped with its current sample has arrived,",
+        "and re-sends the sample every 0.2 s if nobody answers (a late joiner); the other nodes re-send",
+        "their outputs for a repeated sample instead of recomputing them. In `realtime` mode the plant",
+        "steps at the sample rate on the wall clock and counts late commands.",
+        "",
+        "## tf",
+        "",
+        "`tf2_msgs` is not among the PyPI wheels, so the suite publishes no `/tf`. With a full ROS 2 Jazzy",
+        "install, `robot_state_publisher` fed with `/robot_description` and `/joint_states`, plus a",
+        "transform from `world` to `base_link` taken from `/base/odom`, gives rviz2 the whole tree;",
+        "`/robot_markers` (frame `world`) shows the paper's prisms without it.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    sys.stdout.write(render())

@@ -1,0 +1,45 @@
+"""Get and set a running node's parameters as `ros2 param get/set` would, through its services."""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+
+import pnmpc_ros  # noqa: F401
+import rclpy
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+
+
+def main() -> None:
+    out, target = sys.argv[1], sys.argv[2]
+    rclpy.init()
+    node = Node("param_probe")
+    client = AsyncParameterClient(node, target)
+    if not client.wait_for_services(timeout_sec=30.0):
+        raise SystemExit("parameter services not found")
+
+    def run(fut):  # noqa: ANN001, ANN202
+        rclpy.spin_until_future_complete(node, fut, timeout_sec=10.0)
+        return fut.result()
+
+    names = ["variant", "horizon", "weights.velocity", "mode", "use_sim_time"]
+    got = run(client.get_parameters(names))
+    values = {n: Parameter.from_parameter_msg(type("P", (), {"name": n, "value": v})()).value
+              for n, v in zip(names, got.values)}  # fmt: skip
+    results = {}
+    for name, value in (("weights.velocity", 5.0), ("weights.velocity", -1.0), ("horizon", 20)):
+        r = run(client.set_parameters([Parameter(name, value=value)]))
+        results[f"{name}={value}"] = {"ok": r.results[0].successful, "reason": r.results[0].reason}
+    time.sleep(0.2)
+    after = run(client.get_parameters(["weights.velocity"]))
+    values["weights.velocity_after"] = after.values[0].double_value
+    json.dump({"values": values, "set": results}, open(out, "w"))
+    node.destroy_node()
+    rclpy.shutdown()
+
+
+if __name__ == "__main__":
+    main()
