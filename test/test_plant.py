@@ -175,3 +175,12 @@ def test_shipped_plant_config_loads() -> None:
 def test_contact_on_an_unknown_arm_is_an_error(model: RobotModel) -> None:
     with pytest.raises(PlantError, match="contact.arm: no arm named 'middle'"):
         _plant(model, contact=ContactSettings(arm="middle"))
+
+
+def test_a_diverging_simulation_is_an_error_not_a_silent_reset(model: RobotModel) -> None:
+    plant = _plant(model, contact=ContactSettings(enabled=False))
+    q, v = model.initial_state()
+    v[:] = 1e160  # so fast that the accelerations overflow
+    plant.reset(q, v)
+    with pytest.raises(PlantError, match="diverged"):
+        plant.step(4)

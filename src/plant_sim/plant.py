@@ -339,10 +339,22 @@ class Plant:
         return self.applied_tau
 
     def step(self, n: int = 1) -> None:
-        """Advance n fixed steps under the held command."""
+        """Advance n fixed steps under the held command.
+
+        MuJoCo answers a diverging simulation by resetting the state and warning; that would
+        silently put the robot back at its start, so it is an error here instead.
+        """
+        before = self._instability_warnings()
         for _ in range(n):
             mujoco.mj_step(self.model, self.data)
         self._forward_done = False
+        if self._instability_warnings() != before or not np.all(np.isfinite(self.data.qvel)):
+            raise PlantError(f"the simulation diverged at t = {self.t:.4f} s (non-finite or huge state)")
+
+    def _instability_warnings(self) -> int:
+        w = self.data.warning
+        return sum(w[k].number for k in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+                                         mujoco.mjtWarning.mjWARN_BADQACC))  # fmt: skip
 
     def forward_acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """Pinocchio's a = dv/dt at (q, v, tau), computed by MuJoCo (for cross-checks)."""

@@ -7,6 +7,7 @@ so that a node can count and reject a malformed message instead of integrating i
 from __future__ import annotations
 
 import math
+from array import array
 from collections.abc import Sequence
 
 import numpy as np
@@ -21,6 +22,11 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from pnmpc_core.model import TaskLayout
 
 from .topology import BASE_COMMAND_NAMES, BASE_FRAME, WORLD_FRAME
+
+
+def _f64(x: np.ndarray | Sequence[float]) -> array:
+    """A float64 sequence as rclpy serialises it fastest (no per-element Python floats)."""
+    return array("d", np.asarray(x, dtype=float).tobytes())
 
 
 class MessageError(ValueError):
@@ -59,7 +65,7 @@ def command_msg(layout: TaskLayout, ns: int, tau: np.ndarray) -> JointState:
     msg.header.stamp = to_stamp(ns)
     msg.header.frame_id = BASE_FRAME
     msg.name = command_names(layout)
-    msg.effort = [float(x) for x in tau]
+    msg.effort = _f64(tau)
     return msg
 
 
@@ -91,9 +97,9 @@ def joint_state_msg(layout: TaskLayout, ns: int, q_j: np.ndarray, v_j: np.ndarra
     msg.header.stamp = to_stamp(ns)
     msg.header.frame_id = BASE_FRAME
     msg.name = list(layout.joint_names)
-    msg.position = q_j.tolist()
-    msg.velocity = v_j.tolist()
-    msg.effort = tau_j.tolist()
+    msg.position = _f64(q_j)
+    msg.velocity = _f64(v_j)
+    msg.effort = _f64(tau_j)
     return msg
 
 
@@ -161,8 +167,8 @@ def task_vector_msg(layout: TaskLayout, ns: int, position: np.ndarray | None, ve
     msg.header.frame_id = WORLD_FRAME
     if position is not None and velocity is not None:
         msg.name = task_names(layout)
-        msg.position = [float(x) for x in position]
-        msg.velocity = [float(x) for x in velocity]
+        msg.position = _f64(position)
+        msg.velocity = _f64(velocity)
     return msg
 
 
@@ -185,14 +191,14 @@ def matrix_msg(A: np.ndarray, row_label: str, col_label: str) -> Float64MultiArr
         MultiArrayDimension(label=row_label, size=rows, stride=rows * cols),
         MultiArrayDimension(label=col_label, size=cols, stride=cols),
     ]
-    msg.data = A.ravel().tolist()
+    msg.data = _f64(A.ravel())
     return msg
 
 
 def vector_msg(x: np.ndarray, label: str) -> Float64MultiArray:
     msg = Float64MultiArray()
     msg.layout.dim = [MultiArrayDimension(label=label, size=len(x), stride=len(x))]
-    msg.data = [float(v) for v in x]
+    msg.data = _f64(x)
     return msg
 
 
@@ -206,9 +212,9 @@ def reference_msg(layout: TaskLayout, ns: int, dt_ns: int, mu: np.ndarray, mud: 
     msg.joint_names = task_names(layout)
     for k in range(len(mu)):
         pt = JointTrajectoryPoint()
-        pt.positions = mu[k].tolist()
-        pt.velocities = mud[k].tolist()
-        pt.accelerations = mudd[k].tolist()
+        pt.positions = _f64(mu[k])
+        pt.velocities = _f64(mud[k])
+        pt.accelerations = _f64(mudd[k])
         d = k * dt_ns
         pt.time_from_start.sec, pt.time_from_start.nanosec = d // 1_000_000_000, d % 1_000_000_000
         msg.points.append(pt)

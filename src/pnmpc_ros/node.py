@@ -40,6 +40,9 @@ def main(argv: list[str] | None = None) -> int:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        if rclpy.ok():  # a real failure; a callback cut short by Ctrl-C is not one
+            raise
     finally:
         if node is not None:
             node.destroy_node()

@@ -33,6 +33,7 @@ from std_msgs.msg import Float64MultiArray, String
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
+from plant_sim.errors import PlantError
 from plant_sim.plant import Plant, load_plant_settings
 from pnmpc_core.controller import VARIANTS, PnmpcController, WeightSettings, even_blocking, load_controller_settings
 from pnmpc_core.description import default_config_dir
@@ -95,7 +96,6 @@ class SuiteNode(Node):
         self.Ts = self.ctl_settings.sample_time_s
         self.Ts_ns = m.stamp_ns(self.Ts)
 
-        self.wake = self.create_guard_condition(lambda: None)
         self.done_ns = -1
         self._seen_puts = 0
         self._outputs: list[tuple[Any, Any]] = []
@@ -127,17 +127,19 @@ class SuiteNode(Node):
         return self.create_publisher(msg_type, topic.name, topic.qos)
 
     def sub(self, topic: topo.Topic, msg_type: type, store: StampedStore) -> Any:
-        """Subscribe: the callback only stores, then wakes the node's step (a guard condition)."""
+        """Subscribe: the callback stores, then runs the step, which acts once a sample is complete.
+
+        (Running it here rather than from a guard condition saves one executor round per message,
+        which on two cores is most of the loop's time.)"""
 
         def on_message(msg: Any) -> None:
             store.put(msg)
-            self.wake.trigger()
+            self._step()  # reads the stores; does nothing until a sample's inputs are complete
 
         return self.create_subscription(msg_type, topic.name, on_message, topic.qos)
 
     def start_stepping(self) -> None:
-        """Run ``_step`` whenever a message arrives, and at least every TICK_S."""
-        self.wake = self.create_guard_condition(self._step)
+        """Besides after every arrival, run ``_step`` at least every TICK_S."""
         self.create_timer(TICK_S, self._step, clock=WALL)
 
     def _step(self) -> None:  # overridden
@@ -180,6 +182,9 @@ class PlantSimulator(SuiteNode):
         self.p_clock = self.pub(topo.CLOCK_TOPIC, Clock)
         self.p_diag = self.pub(topo.PLANT_DIAGNOSTICS, DiagnosticArray)
         self._pending: deque[JointState] = deque(maxlen=HISTORY)  # every arrival is validated and counted
+        self._arrivals: deque[tuple[int, float]] = deque(maxlen=HISTORY)
+        self._sent_wall: OrderedDict[int, float] = OrderedDict()  # sample stamp -> wall time it went out
+        self.latencies_ms: deque[float] = deque(maxlen=100_000)
         self.create_subscription(JointState, topo.COMMAND.name, self._store_command, topo.COMMAND.qos)
         self.k = 0  # sample index
         self.counts = {"received": 0, "rejected": 0, "late": 0, "steps": 0}
@@ -199,8 +204,9 @@ class PlantSimulator(SuiteNode):
 
     def _store_command(self, msg: JointState) -> None:
         self._pending.append(msg)
+        self._arrivals.append((m.from_stamp(msg.header.stamp), time.monotonic()))
         if self.mode == "lockstep":
-            self.wake.trigger()
+            self._step()
 
     def _publish_sample(self) -> None:
         ns = self.ns
@@ -213,9 +219,17 @@ class PlantSimulator(SuiteNode):
             p.publish(m.pose_msg(ns, topo.WORLD_FRAME, meas.ee_position[i], meas.ee_quaternion[i]))
         self.p_contact.publish(m.wrench_msg(ns, meas.contact_force))
         self._sent_at = time.monotonic()
+        self._sent_wall.setdefault(ns, self._sent_at)
+        while len(self._sent_wall) > HISTORY:
+            self._sent_wall.popitem(last=False)
 
     def _take_command(self) -> int | None:
         """Validate every pending command; the stamp of the last valid one, or None."""
+        while self._arrivals:  # latency: from a sample's publication to its command's arrival
+            ns, at = self._arrivals.popleft()
+            sent = self._sent_wall.pop(ns, None)
+            if sent is not None:
+                self.latencies_ms.append(1e3 * (at - sent))
         stamp = None
         while self._pending:
             msg = self._pending.popleft()
@@ -234,7 +248,14 @@ class PlantSimulator(SuiteNode):
 
     def _advance(self) -> None:
         self.plant.set_command(self.tau)
-        self.plant.step(self.n_sub)
+        try:
+            self.plant.step(self.n_sub)
+        except PlantError as exc:
+            self.done = True
+            self.counts["diverged"] = 1
+            self.get_logger().error(f"{exc}; the plant stops")
+            self._housekeeping()
+            return
         self.k += 1
         self.counts["steps"] += 1
         self._publish_sample()
@@ -261,7 +282,12 @@ class PlantSimulator(SuiteNode):
 
     def _housekeeping(self) -> None:
         level = 1 if self.counts["rejected"] else 0
-        vals = list(self.counts.items()) + [("last_rejection", self.last_reject), ("t", self.ns * 1e-9)]
+        lat = np.asarray(self.latencies_ms) if self.latencies_ms else np.zeros(1)
+        vals = list(self.counts.items()) + [
+            ("last_rejection", self.last_reject), ("t", self.ns * 1e-9),
+            ("latency_median_ms", float(np.median(lat))), ("latency_p99_ms", float(np.percentile(lat, 99))),
+            ("latency_samples", len(self.latencies_ms)), ("mode", self.mode),
+        ]  # fmt: skip
         self.p_diag.publish(m.diagnostics_msg(self.ns, "plant_simulator", level, "commands", vals))
 
 
@@ -464,13 +490,22 @@ class ReferenceGenerator(SuiteNode):
         self.p_ref = self.pub(topo.REFERENCE_TOPIC, JointTrajectory)
         self.start_stepping()
 
+    def _window(self, ns: int) -> Any:
+        t = ns * 1e-9 + self.Ts * np.arange(self.lookahead)
+        mu, mud, mudd = self.reference.sample(t)
+        return m.reference_msg(self.layout, ns, self.Ts_ns, mu, mud, mudd)
+
     def _step(self) -> None:
+        """Publish one sample ahead: the window for k + 1 when sample k is measured.
+
+        The controller then finds its reference waiting; at the first sample both windows go out.
+        """
         ns = self.next_sample(self.js)
         if ns is None:
             return
-        t = ns * 1e-9 + self.Ts * np.arange(self.lookahead)
-        mu, mud, mudd = self.reference.sample(t)
-        self.publish_outputs(ns, [(self.p_ref, m.reference_msg(self.layout, ns, self.Ts_ns, mu, mud, mudd))])
+        outputs = [(self.p_ref, self._window(ns))] if self.done_ns < 0 or ns == 0 else []
+        outputs.append((self.p_ref, self._window(ns + self.Ts_ns)))
+        self.publish_outputs(ns, outputs)
 
 
 NODE_CLASSES: dict[str, type[SuiteNode]] = {
