@@ -43,9 +43,19 @@ def _probe(domain: int, out: Path, *args: str) -> subprocess.Popen[str]:
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
 
 
-def _node_processes() -> list[str]:
+def _node_processes(domain: int) -> list[str]:
+    """Suite node processes still running on ``domain`` (other runs on the machine are not ours)."""
     r = subprocess.run(["pgrep", "-af", "pnmpc_ros.node"], capture_output=True, text=True)
-    return [line for line in r.stdout.splitlines() if "pgrep" not in line]
+    left = []
+    for line in r.stdout.splitlines():
+        pid = line.split()[0]
+        try:
+            env = Path(f"/proc/{pid}/environ").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if f"ROS_DOMAIN_ID={domain}".encode() in env:
+            left.append(line)
+    return left
 
 
 def _wait_line(proc: subprocess.Popen[str], text: str, timeout: float) -> None:
@@ -72,7 +82,7 @@ def lockstep_run(tmp_path_factory):
     code = suite.wait(timeout=150)
     probe.wait(timeout=150)
     return {"code": code, "stderr": suite.stderr.read(), "probe": json.loads(out.read_text()),
-            "left_over": _node_processes()}  # fmt: skip
+            "left_over": _node_processes(domain)}  # fmt: skip
 
 
 def test_suite_shows_its_five_nodes_and_typed_topics_in_the_ros_graph(lockstep_run) -> None:
@@ -128,7 +138,7 @@ def test_plant_rejects_malformed_commands_and_never_integrates_them(tmp_path) ->
     assert d["steps"] == "0"  # no valid command for sample 0: the plant did not move
     assert "not finite" in d["last_rejection"] or "unknown" in d["last_rejection"] or "actuators" in d["last_rejection"]
     assert p["joint_finite"] and p["sim_time"] == 0.0
-    assert _node_processes() == []
+    assert _node_processes(domain) == []
 
 
 def test_a_killed_node_is_reported_and_the_rest_stopped(tmp_path) -> None:
@@ -145,7 +155,7 @@ def test_a_killed_node_is_reported_and_the_rest_stopped(tmp_path) -> None:
     assert code == 1
     assert f"node died: {topo.CONTROLLER}" in err
     assert elapsed < 1.0 + 0.5, elapsed  # detection within 1 s, plus the others' shutdown
-    assert _node_processes() == []
+    assert _node_processes(domain) == []
 
 
 def test_parameters_can_be_read_and_weights_changed_while_running(tmp_path) -> None:
