@@ -127,14 +127,15 @@ def test_plant_rejects_malformed_commands_and_never_integrates_them(tmp_path) ->
     out = tmp_path / "probe.json"
     suite = _start(domain, "--nodes", topo.PLANT, "--duration", "0", "--quiet")
     _wait_line(suite, "nodes up", 60)
-    probe = _probe(domain, out, "--seconds", "6", "--publish-bad-commands")
+    probe = _probe(domain, out, "--seconds", "8", "--publish-bad-commands")
     probe.wait(timeout=60)
     suite.send_signal(signal.SIGINT)  # Ctrl-C
     assert suite.wait(timeout=30) == 0
     p = json.loads(out.read_text())
     assert p["sent_bad"]
     d = p["plant_diag"]
-    assert d["rejected"] == "4", d
+    # every malformed command was counted (one batch of four, or more if re-sent), none accepted
+    assert int(d["rejected"]) >= 4 and int(d["rejected"]) % 4 == 0 and d["received"] == d["rejected"], d
     assert d["steps"] == "0"  # no valid command for sample 0: the plant did not move
     assert "not finite" in d["last_rejection"] or "unknown" in d["last_rejection"] or "actuators" in d["last_rejection"]
     assert p["joint_finite"] and p["sim_time"] == 0.0

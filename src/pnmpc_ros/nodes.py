@@ -73,6 +73,16 @@ class StampedStore:
     def newest(self) -> int | None:
         return next(reversed(self._d)) if self._d else None
 
+    def stamps_newest_first(self) -> list[int]:
+        return list(reversed(self._d))
+
+    def at_or_before(self, ns: int) -> Any | None:
+        """The newest message stamped ns or earlier."""
+        for k in reversed(self._d):
+            if k <= ns:
+                return self._d[k]
+        return None
+
 
 class SuiteNode(Node):
     """Common parameters and configuration loading; a bad value refuses to start."""
@@ -116,6 +126,22 @@ class SuiteNode(Node):
                     publisher.publish(msg)
             return None
         return ns
+
+    def newest_complete(self, trigger: StampedStore, *others: StampedStore) -> int | None:
+        """The newest unhandled sample whose inputs have all arrived.
+
+        In lockstep that is always the newest sample; in realtime a slower input must not starve
+        the node while newer samples keep coming, so an older complete sample is taken.
+        """
+        ns = self.next_sample(trigger)
+        if ns is None:
+            return None
+        for k in trigger.stamps_newest_first():
+            if k <= self.done_ns:
+                return None
+            if all(o.get(k) is not None for o in others):
+                return k
+        return None
 
     def publish_outputs(self, ns: int, outputs: list[tuple[Any, Any]]) -> None:
         for publisher, msg in outputs:
@@ -306,18 +332,20 @@ class ProcessModelNode(SuiteNode):
         self.start_stepping()
 
     def _step(self) -> None:
-        ns = self.next_sample(self.js)
+        ns = self.newest_complete(self.js, self.odom)
         if ns is None:
             return
-        js, odom = self.js.get(ns), self.odom.get(ns)
-        if odom is None:
-            return
-        q, v = m.state_from_msgs(self.layout, js, odom)
+        q, v = m.state_from_msgs(self.layout, self.js.get(ns), self.odom.get(ns))
         d = y_m = None
         if self.prev is not None and self.prev[0] == ns - self.Ts_ns:
-            cmd = self.cmd.get(self.prev[0])
-            if cmd is None:
-                return  # the command that drove the plant here has not arrived yet
+            if self.mode == "lockstep":
+                cmd = self.cmd.get(self.prev[0])
+                if cmd is None:
+                    return  # the command that drove the plant here has not arrived yet
+            else:  # realtime: the plant applied the newest command it had, possibly an older one
+                cmd = self.cmd.at_or_before(self.prev[0])
+                if cmd is None:
+                    cmd = m.command_msg(self.layout, 0, np.zeros(self.layout.n_v))
             tau = m.parse_command(self.layout, cmd)
             q_m, v_m = self.process.predict(self.prev[1], self.prev[2], tau)
             y_m = self.process.output(q_m, v_m)
@@ -344,13 +372,10 @@ class KinematicsNode(SuiteNode):
         self.start_stepping()
 
     def _step(self) -> None:
-        ns = self.next_sample(self.js)
+        ns = self.newest_complete(self.js, self.odom)
         if ns is None:
             return
-        odom = self.odom.get(ns)
-        if odom is None:
-            return
-        q, v = m.state_from_msgs(self.layout, self.js.get(ns), odom)
+        q, v = m.state_from_msgs(self.layout, self.js.get(ns), self.odom.get(ns))
         task_kinematics(self.model, self.ws, q, v)
         outputs = [
             (self.p_state, m.task_vector_msg(self.layout, ns, self.ws.mu, self.ws.mudot)),
@@ -451,12 +476,10 @@ class ControllerNode(SuiteNode):
         return SetParametersResult(successful=True)
 
     def _step(self) -> None:
-        ns = self.next_sample(self.js)
+        ns = self.newest_complete(self.js, self.odom, self.bias_store, self.ref_store)
         if ns is None:
             return
         odom, b, ref = self.odom.get(ns), self.bias_store.get(ns), self.ref_store.get(ns)
-        if odom is None or b is None or ref is None:
-            return
         if self._new_weights is not None:
             self.controller.set_weights(self._new_weights)
             self._new_weights = None

@@ -71,11 +71,17 @@ def main() -> None:
     bad_pub = node.create_publisher(JointState, topo.COMMAND.name, topo.COMMAND.qos)
     t0 = time.monotonic()
     sent_bad = False
+    last_batch = [0.0]
     while time.monotonic() - t0 < args.seconds:
         rclpy.spin_once(node, timeout_sec=0.05)
         if args.until_sim_time and sim_time[0] >= args.until_sim_time - 1e-9:
             break
-        if args.publish_bad_commands and not sent_bad and bad_pub.get_subscription_count() > 0 and time.monotonic() - t0 > 2.0:
+        # Send the batch of four bad commands; again every 1.5 s until the plant has seen one
+        # (its side of discovery may lag ours), then no more.
+        rejected = int(plant_diag[-1].get("rejected", 0)) if plant_diag else 0
+        due = time.monotonic() - last_batch[0] > 1.5 and rejected == 0
+        if args.publish_bad_commands and due and bad_pub.get_subscription_count() > 0 and time.monotonic() - t0 > 2.0:
+            last_batch[0] = time.monotonic()
             from pnmpc_core.model import RobotModel
             from pnmpc_core.description import default_config_dir
             from pnmpc_ros.messages import command_msg
