@@ -150,7 +150,7 @@ class SuiteNode(Node):
         self.done_ns = ns
 
     def pub(self, topic: topo.Topic, msg_type: type) -> Any:
-        return self.create_publisher(msg_type, topic.name, topic.qos)
+        return self.create_publisher(msg_type, topic.name, topic.qos_for(self.mode))
 
     def sub(self, topic: topo.Topic, msg_type: type, store: StampedStore) -> Any:
         """Subscribe: the callback stores, then runs the step, which acts once a sample is complete.
@@ -162,7 +162,7 @@ class SuiteNode(Node):
             store.put(msg)
             self._step()  # reads the stores; does nothing until a sample's inputs are complete
 
-        return self.create_subscription(msg_type, topic.name, on_message, topic.qos)
+        return self.create_subscription(msg_type, topic.name, on_message, topic.qos_for(self.mode))
 
     def start_stepping(self) -> None:
         """Besides after every arrival, run ``_step`` at least every TICK_S."""
@@ -211,7 +211,7 @@ class PlantSimulator(SuiteNode):
         self._arrivals: deque[tuple[int, float]] = deque(maxlen=HISTORY)
         self._sent_wall: OrderedDict[int, float] = OrderedDict()  # sample stamp -> wall time it went out
         self.latencies_ms: deque[float] = deque(maxlen=100_000)
-        self.create_subscription(JointState, topo.COMMAND.name, self._store_command, topo.COMMAND.qos)
+        self.create_subscription(JointState, topo.COMMAND.name, self._store_command, topo.COMMAND.qos_for(self.mode))
         self.k = 0  # sample index
         self.counts = {"received": 0, "rejected": 0, "late": 0, "steps": 0}
         self.last_reject = ""

@@ -15,6 +15,9 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 #: Reliable, keep the last 10: the lockstep loop must not lose a sample.
 RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)  # fmt: skip
+#: Realtime mode's sample topics: a stale sample is worth nothing, so none is queued.
+LATEST = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
+                    durability=DurabilityPolicy.VOLATILE)  # fmt: skip
 #: Latched: a late joiner still gets the robot's description.
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)  # fmt: skip
@@ -33,10 +36,17 @@ class Topic:
     description: str
     subscribers: tuple[str, ...] = ()  # suite nodes only; users and the recorder may add more
 
+    def qos_for(self, mode: str) -> QoSProfile:
+        """Reliable sample topics become keep-latest best effort in realtime mode."""
+        return LATEST if (mode == "realtime" and self.qos is RELIABLE and self.rate == SAMPLE) else self.qos
+
     @property
     def qos_name(self) -> str:
-        return {id(RELIABLE): "reliable, keep last 10", id(LATCHED): "reliable, transient local, keep last 1",
+        name = {id(RELIABLE): "reliable, keep last 10", id(LATCHED): "reliable, transient local, keep last 1",
                 id(CLOCK): "best effort, keep last 1"}[id(self.qos)]  # fmt: skip
+        if self.qos_for("realtime") is not self.qos:
+            name += " (realtime mode: best effort, keep last 1)"
+        return name
 
 
 PLANT = "plant_simulator"
