@@ -187,3 +187,18 @@ def test_a_node_refuses_to_start_on_a_bad_parameter_and_names_it(param: str, mes
                        env=_env(DOMAIN + 4), capture_output=True, text=True, timeout=60)  # fmt: skip
     assert r.returncode == 2
     assert message in r.stderr and "Traceback" not in r.stderr
+
+
+def test_start_out_records_the_run_and_writes_the_simulate_outputs(tmp_path) -> None:
+    out = tmp_path / "suite"
+    suite = _start(DOMAIN + 5, "--duration", "0.4", "--quiet", "--out", str(out))
+    assert suite.wait(timeout=150) == 0, suite.stderr.read() if suite.stderr else ""
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["source"].startswith("pnmpc start")
+    assert metrics["samples"] >= 195  # 0.4 s at 2 ms: 201 samples, the last one or two may be incomplete
+    assert metrics["passivity_violations"] == 0
+    with np.load(out / "trajectory.npz") as z:
+        np.testing.assert_allclose(z["ee_position"][0], [0.6, 0.3, 0.5], atol=1e-9)
+        assert np.all(np.diff(z["t"]) > 0)
+    for png in ("tracking.png", "passivity.png"):
+        assert (out / png).stat().st_size > 10_000

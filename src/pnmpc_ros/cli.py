@@ -17,15 +17,13 @@ from plant_sim.plant import PlantSettings, load_plant_settings
 from pnmpc_core.controller import ControllerSettings, even_blocking, load_controller_settings
 from pnmpc_core.description import default_config_dir
 from pnmpc_core.errors import PnmpcError
-from pnmpc_core.model import RobotModel, kinetic_energy, momentum_world
+from pnmpc_core.model import RobotModel
 
-from .figures import comparison_figure, overview_figure, paper_figure, storage_figure
-from .offline import CONTROLLERS, ScenarioResult, run_scenario
+from .errors import SuiteError
+from .figures import comparison_figure
+from .offline import CONTROLLERS, run_scenario
+from .outputs import prepare_out, write_run
 from .progress import ProgressBar
-
-
-class CliError(Exception):
-    """A bad argument or an output that cannot be written: exit status 2."""
 
 
 def _number(kind: type, minimum: float, *, strict: bool, message: str):  # noqa: ANN202
@@ -50,37 +48,6 @@ _positive_int = _number(int, 1, strict=False, message="must be >= 1")
 _seed = _number(int, 0, strict=False, message="must be >= 0")
 
 
-def _prepare_out(path: Path, overwrite: bool) -> Path:
-    if path.exists() and not path.is_dir():
-        raise CliError(f"--out {path}: exists and is not a folder")
-    if path.is_dir() and any(path.iterdir()) and not overwrite:
-        raise CliError(f"--out {path}: folder is not empty (pass --overwrite to replace its outputs)")
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        probe = path / ".pnmpc-write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:
-        raise CliError(f"--out {path}: cannot write there: {exc.strerror}") from None
-    return path
-
-
-def _conservation(model: RobotModel, q: np.ndarray, v: np.ndarray) -> dict[str, np.ndarray]:
-    ws = model.create_workspace()
-    E = np.array([kinetic_energy(model, ws, qk, vk) for qk, vk in zip(q, v)])
-    P = [momentum_world(model, ws, qk, vk) for qk, vk in zip(q, v)]
-    L = np.array([p[0] for p in P])
-    H = np.array([p[1] for p in P])
-
-    def rel(x: np.ndarray) -> np.ndarray:
-        x0 = x[0]
-        scale = np.linalg.norm(x0) if np.ndim(x0) else abs(x0)
-        diff = np.linalg.norm(x - x0, axis=1) if x.ndim == 2 else np.abs(x - x0)
-        return diff / scale if scale > 0 else diff
-
-    return {"kinetic energy": rel(E), "linear momentum": rel(L), "angular momentum": rel(H)}
-
-
 def _settings(args: argparse.Namespace) -> tuple[RobotModel, PlantSettings, ControllerSettings]:
     model = RobotModel.from_yaml(args.config)
     plant_settings = load_plant_settings(args.plant_config)
@@ -98,29 +65,13 @@ def _settings(args: argparse.Namespace) -> tuple[RobotModel, PlantSettings, Cont
     return model, plant_settings, ctl
 
 
-def _write_run(out: Path, model: RobotModel, result: ScenarioResult, title: str) -> dict:
-    arrays, metrics = result.arrays, dict(result.metrics)
-    (out / "robot.urdf").write_text(model.urdf)
-    np.savez_compressed(out / "trajectory.npz", **arrays)
-    if metrics["controller"] == "zero":  # coasting: momentum and energy must be conserved
-        drift = _conservation(model, arrays["q"], arrays["v"])
-        for key, series in drift.items():
-            metrics[f"{key.replace(' ', '_')}_max_relative_drift"] = float(series.max())
-        overview_figure(arrays, model.layout, out / "overview.png", title=title, conservation=drift)
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-    if metrics["controller"] != "zero":
-        paper_figure(arrays, model.layout, out / "tracking.png", title=title, arm=metrics["tracked_arm"])
-        storage_figure(arrays, out / "passivity.png", title=title)
-    return metrics
-
-
 def cmd_simulate(args: argparse.Namespace) -> int:
-    out = _prepare_out(Path(args.out), args.overwrite)
+    out = prepare_out(Path(args.out), args.overwrite)
     model, plant_settings, ctl = _settings(args)
     with ProgressBar(f"simulate {args.controller}") as bar:
         result = run_scenario(model, plant_settings, ctl, controller=args.controller, duration_s=args.duration,
                               initial_velocity_seed=args.initial_velocity_seed, on_progress=bar.update)  # fmt: skip
-    m = _write_run(out, model, result, f"pnmpc simulate --controller {args.controller}")
+    m = write_run(out, model, result.arrays, result.metrics, f"pnmpc simulate --controller {args.controller}")
     print(f"wrote {out}: robot.urdf, trajectory.npz, metrics.json and figures "
           f"({m['samples']} samples, {result.wall_time_s:.1f} s wall)")  # fmt: skip
     if m["rms_position_error_m"] is not None:
@@ -151,7 +102,7 @@ def comparison_table(rows: dict[str, dict]) -> str:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    out = _prepare_out(Path(args.out), args.overwrite)
+    out = prepare_out(Path(args.out), args.overwrite)
     model, plant_settings, ctl = _settings(args)
     variants = args.variants
     rows: dict[str, dict] = {}
@@ -165,7 +116,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
                                   on_progress=progress)  # fmt: skip
             sub = out / name
             sub.mkdir(exist_ok=True)
-            rows[name] = _write_run(sub, model, result, f"{name} (pnmpc compare)")
+            rows[name] = write_run(sub, model, result.arrays, result.metrics, f"{name} (pnmpc compare)")
             runs[name] = result.arrays
     table = comparison_table(rows)
     setup = (f"Scenario: eq 23, {args.duration:g} s, horizon {ctl.horizon} (blocking {list(ctl.blocking)}), "
@@ -227,7 +178,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         return int(args.func(args))
-    except (CliError, PnmpcError, PlantError) as exc:
+    except (SuiteError, PnmpcError, PlantError) as exc:
         print(f"pnmpc {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -21,6 +21,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from pnmpc_core.model import TaskLayout
 
+from .errors import SuiteError
 from .topology import BASE_COMMAND_NAMES, BASE_FRAME, WORLD_FRAME
 
 
@@ -29,7 +30,7 @@ def _f64(x: np.ndarray | Sequence[float]) -> array:
     return array("d", np.asarray(x, dtype=float).tobytes())
 
 
-class MessageError(ValueError):
+class MessageError(SuiteError, ValueError):
     """A message that cannot be used; the text says why."""
 
 

@@ -125,6 +125,7 @@ class SuiteNode(Node):
                 for publisher, msg in self._outputs:
                     publisher.publish(msg)
             return None
+        self._seen_puts = trigger.puts  # arrivals up to now belong to this new sample
         return ns
 
     def newest_complete(self, trigger: StampedStore, *others: StampedStore) -> int | None:
@@ -189,10 +190,16 @@ class PlantSimulator(SuiteNode):
         self.declare_parameter("on_bad_command", "hold", ParameterDescriptor(
             description="hold the last valid command, or safe (zero torque), when a command is rejected",
             read_only=True))  # fmt: skip
+        self.declare_parameter("wait_for_subscribers", 0, ParameterDescriptor(
+            description="publish the first sample only once /joint_states has this many subscriptions",
+            read_only=True))  # fmt: skip
+        self.wait_for = int(self.get_parameter("wait_for_subscribers").value)
         self.duration = float(self.get_parameter("duration_s").value)
         self.on_bad = self.get_parameter("on_bad_command").value
-        if self.on_bad not in ("hold", "safe") or self.duration < 0:
-            raise PnmpcError("parameter on_bad_command: hold or safe; duration_s: >= 0")
+        if self.on_bad not in ("hold", "safe"):
+            raise PnmpcError(f"parameter on_bad_command: must be hold or safe, got {self.on_bad!r}")
+        if self.duration < 0 or self.wait_for < 0:
+            raise PnmpcError("parameters duration_s and wait_for_subscribers: must be >= 0")
         settings = load_plant_settings(Path(self.get_parameter("plant_config").value))
         self.plant = Plant(self.model.description, settings, joint_order=self.layout.joint_names)
         ratio = self.Ts / self.plant.timestep
@@ -293,7 +300,8 @@ class PlantSimulator(SuiteNode):
         if self.done:
             return
         if self._sent_at < 0:
-            self._publish_sample()
+            if self.p_js.get_subscription_count() >= self.wait_for:
+                self._publish_sample()
             return
         stamp = self._take_command()
         if self.mode == "realtime":
@@ -490,6 +498,7 @@ class ControllerNode(SuiteNode):
         dg = out.diagnostics
         pos = self.layout.ee_position_slice(self.layout.arm_index(self.settings.reference.arm))
         vals = [("V", dg.V), ("supply_rate", dg.supply_rate), ("passivity_margin", dg.passivity_margin),
+                ("passivity_scale", dg.passivity_scale), ("constraint_imposed", dg.constraint_imposed),
                 ("status", dg.status), ("iterations", dg.iterations), ("solve_time_ms", 1e3 * dg.solve_time_s),
                 ("step_time_ms", 1e3 * dg.step_time_s), ("fallback", dg.fallback),
                 ("fallback_reason", dg.fallback_reason), ("position_error_m", float(np.linalg.norm(out.e[pos])))]  # fmt: skip

@@ -20,6 +20,7 @@ from pathlib import Path
 from pnmpc_core.description import default_config_dir
 
 from . import ensure_ros_environment
+from . import topology as topo
 from .topology import NODES, PLANT
 
 WAIT_FOR_GRAPH_S = 60.0
@@ -39,6 +40,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="start only these nodes (the others run on other hosts)")  # fmt: skip
     ap.add_argument("--params-file", default=str(cfg / "suite.yaml"), help="ROS 2 params file")
     ap.add_argument("--quiet", action="store_true", help="no status line")
+    ap.add_argument("--out", default=None, help="record the run and write trajectory.npz, metrics.json and "
+                    "the figures of `pnmpc simulate` to this folder (must be empty)")  # fmt: skip
+    ap.add_argument("--overwrite", action="store_true", help="allow a non-empty --out")
     return ap
 
 
@@ -47,6 +51,10 @@ def _node_command(name: str, args: argparse.Namespace) -> list[str]:
            "-p", f"mode:={args.mode}"]  # fmt: skip
     if name == PLANT:
         cmd += ["-p", f"duration_s:={float(args.duration)}"]
+        # Start the loop once every suite node that reads the samples, and this script's monitor
+        # (one subscription, two when recording), is matched: nobody misses the first samples.
+        readers = len(topo.JOINT_STATES.subscribers) if set(args.nodes) != {PLANT} else 0
+        cmd += ["-p", f"wait_for_subscribers:={readers + (2 if args.out else 1)}"]
     if name == "pnmpc_controller" and args.controller:
         cmd += ["-p", f"variant:={args.controller}"]
     return cmd
@@ -94,21 +102,51 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.domain_id is not None and not 0 <= args.domain_id <= 232:
         print("pnmpc start: error: --domain-id must be in 0..232", file=sys.stderr)
         return 2
+    out = None
+    record = None
+    if args.out:
+        from pnmpc_core.controller import load_controller_settings
+        from pnmpc_core.model import RobotModel
+
+        from .errors import SuiteError
+        from .outputs import prepare_out
+
+        try:
+            out = prepare_out(Path(args.out), args.overwrite)
+        except SuiteError as exc:
+            print(f"pnmpc start: error: {exc}", file=sys.stderr)
+            return 2
+        record = RobotModel.from_yaml(default_config_dir() / "robot.yaml")
+        arm = load_controller_settings(default_config_dir() / "controller.yaml").reference.arm
     suite = Suite(args)
     os.environ.update({k: v for k, v in suite.env.items() if k.startswith("ROS_")})
     ensure_ros_environment()
+    import threading
+
     import rclpy
+    from rclpy.executors import SingleThreadedExecutor
 
     from .monitor import Monitor
 
-    suite.start()
     rclpy.init()
-    monitor = Monitor(set(args.nodes))
+    # The monitor exists before the nodes do, so that the plant's first samples find it matched.
+    monitor = Monitor(set(args.nodes), record, arm if record is not None else "left")
+    suite.start()
+    executor = SingleThreadedExecutor()
+    executor.add_node(monitor)
+    def spin() -> None:
+        try:
+            executor.spin()
+        except Exception:  # noqa: BLE001  (ExternalShutdownException at the end of the run)
+            pass
+
+    spinner = threading.Thread(target=spin, daemon=True)
+    spinner.start()
     code = 0
     try:
         t0 = time.monotonic()
         while not monitor.all_up():
-            monitor.spin_once(0.05)
+            time.sleep(0.05)
             if suite.dead():
                 break
             if time.monotonic() - t0 > WAIT_FOR_GRAPH_S:
@@ -122,7 +160,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         last_line = 0.0
         tty = sys.stdout.isatty() and not args.quiet
         while code == 0:
-            monitor.spin_once(0.05)
+            time.sleep(0.05)
             dead = suite.dead()
             if dead:
                 names = ", ".join(f"{n} (exit {rc})" for n, rc in dead)
@@ -139,11 +177,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         pass
     finally:
+        suite.stop()
         if not args.quiet:
             print("\n" + monitor.status_line(), flush=True)
+        if out is not None and code == 0:
+            controller = args.controller or "pnmpc"
+            metrics = monitor.write(out, controller)
+            print(f"wrote {out}: trajectory.npz, metrics.json and figures ({metrics['samples']} samples, "
+                  f"{metrics['incomplete_samples']} incomplete)", flush=True)  # fmt: skip
+        rclpy.try_shutdown()  # wakes the spinning thread
+        spinner.join(timeout=5.0)
+        executor.shutdown()
         monitor.destroy_node()
-        rclpy.try_shutdown()
-        suite.stop()
     return code
 
 
