@@ -202,3 +202,63 @@ def test_start_out_records_the_run_and_writes_the_simulate_outputs(tmp_path) -> 
         assert np.all(np.diff(z["t"]) > 0)
     for png in ("tracking.png", "passivity.png"):
         assert (out / png).stat().st_size > 10_000
+
+
+def _netns_pair() -> tuple[str, str] | str:
+    """Two network namespaces joined by a veth pair: two hosts on one machine (or why not)."""
+    if os.geteuid() != 0 or shutil.which("ip") is None:
+        return "needs root and iproute2 to make network namespaces"
+    tag = f"pn{os.getpid() % 100000}"
+    a, b = f"{tag}a", f"{tag}b"
+    cmds = [
+        ["ip", "netns", "add", a], ["ip", "netns", "add", b],
+        ["ip", "link", "add", f"{tag}va", "type", "veth", "peer", "name", f"{tag}vb"],
+        ["ip", "link", "set", f"{tag}va", "netns", a], ["ip", "link", "set", f"{tag}vb", "netns", b],
+        ["ip", "-n", a, "addr", "add", "10.231.7.1/24", "dev", f"{tag}va"],
+        ["ip", "-n", b, "addr", "add", "10.231.7.2/24", "dev", f"{tag}vb"],
+        ["ip", "-n", a, "link", "set", f"{tag}va", "up"], ["ip", "-n", b, "link", "set", f"{tag}vb", "up"],
+        ["ip", "-n", a, "link", "set", "lo", "up"], ["ip", "-n", b, "link", "set", "lo", "up"],
+        ["ip", "-n", a, "route", "add", "224.0.0.0/4", "dev", f"{tag}va"],  # DDS discovery is multicast
+        ["ip", "-n", b, "route", "add", "224.0.0.0/4", "dev", f"{tag}vb"],
+    ]  # fmt: skip
+    for c in cmds:
+        r = subprocess.run(c, capture_output=True, text=True)
+        if r.returncode != 0:
+            _netns_cleanup((a, b))
+            return f"cannot make network namespaces here: {' '.join(c)}: {r.stderr.strip()}"
+    return a, b
+
+
+def _netns_cleanup(pair: tuple[str, str]) -> None:
+    for ns in pair:
+        subprocess.run(["ip", "netns", "del", ns], capture_output=True)
+
+
+def test_plant_side_and_controller_side_on_two_hosts_close_the_loop(tmp_path) -> None:
+    pair = _netns_pair()
+    if isinstance(pair, str):
+        pytest.skip(pair)
+    a, b = pair
+    domain = DOMAIN + 6
+    env = dict(os.environ, FASTDDS_BUILTIN_TRANSPORTS="UDPv4")  # over the veth, not shared memory
+    env.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
+    base = ["--domain-id", str(domain), "--quiet"]
+    try:
+        ctl_side = subprocess.Popen(["ip", "netns", "exec", b, PNMPC, "start", "--nodes", topo.CONTROLLER, topo.REFERENCE,
+                                     "--duration", "0", *base], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                    text=True)  # fmt: skip
+        out = tmp_path / "host_a"
+        plant_side = subprocess.run(["ip", "netns", "exec", a, PNMPC, "start", "--nodes", topo.PLANT, topo.PROCESS,
+                                     topo.KINEMATICS, "--duration", "0.4", "--out", str(out), *base], env=env,
+                                    capture_output=True, text=True, timeout=150)  # fmt: skip
+        ctl_side.send_signal(signal.SIGINT)
+        assert ctl_side.wait(timeout=30) == 0
+        assert plant_side.returncode == 0, plant_side.stderr
+        metrics = json.loads((out / "metrics.json").read_text())
+        assert metrics["samples"] >= 195
+        assert metrics["initial_position_error_m"] > 0.19  # the paper's offset, being closed
+        with np.load(out / "trajectory.npz") as z:
+            err = np.linalg.norm(z["ee_position"] - z["ee_reference"], axis=1)
+        assert err[-1] < 0.5 * err[0]  # the controller on the other host is steering the plant
+    finally:
+        _netns_cleanup(pair)
