@@ -36,6 +36,7 @@ class Monitor(Node):
         self.arm = arm
         self.raw: dict[str, list[bytes]] = {}
         self.types: dict[str, type] = {}
+        self.recorded: set[str] = set()
         self.create_subscription(JointState, topo.JOINT_STATES.name, self._on_state, topo.JOINT_STATES.qos)
         self.create_subscription(DiagnosticArray, topo.DIAGNOSTICS.name, self._on_diag, topo.DIAGNOSTICS.qos)
         if record is not None:
@@ -50,6 +51,7 @@ class Monitor(Node):
                                          (topo.REFERENCE_TOPIC, JointTrajectory, "ref"),
                                          (topo.DIAGNOSTICS, DiagnosticArray, "diag")):  # fmt: skip
                 self.types[key] = msg_type
+                self.recorded.add(topic.name)
                 self.create_subscription(msg_type, topic.name, keep(key), topic.qos, raw=True)
 
     def _on_state(self, msg: JointState) -> None:
@@ -60,6 +62,14 @@ class Monitor(Node):
             self.diag = {kv.key: kv.value for kv in st.values}
             self.samples += 1
             self.fallbacks += self.diag.get("fallback") == "True"
+
+    def matched(self, nodes: set[str]) -> bool:
+        """Are the monitor's subscriptions matched to every topic that ``nodes`` publish?"""
+        if not nodes <= set(self.get_node_names()):
+            return False
+        topics = [t for t in topo.all_topics() if t.publisher in nodes and
+                  (t.name in (topo.DIAGNOSTICS.name,) or (self.model is not None and t.name in self.recorded))]
+        return all(self.count_publishers(t.name) >= 1 for t in topics)
 
     def missing(self) -> set[str]:
         return self.expected - set(self.get_node_names())

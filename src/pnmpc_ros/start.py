@@ -70,8 +70,8 @@ class Suite:
             self.env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
 
-    def start(self) -> None:
-        for name in self.args.nodes:
+    def start(self, names: Sequence[str]) -> None:
+        for name in names:
             self.procs[name] = subprocess.Popen(_node_command(name, self.args), env=self.env,
                                                 stdin=subprocess.DEVNULL, start_new_session=True)  # fmt: skip
 
@@ -131,7 +131,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     rclpy.init()
     # The monitor exists before the nodes do, so that the plant's first samples find it matched.
     monitor = Monitor(set(args.nodes), record, arm if record is not None else "left")
-    suite.start()
+    # The plant starts last: when it publishes its first sample, every other local node (and, when
+    # recording, each of the monitor's subscriptions to their topics) is already matched.
+    others = [n for n in args.nodes if n != PLANT]
+    suite.start(others)
     executor = SingleThreadedExecutor()
     executor.add_node(monitor)
     def spin() -> None:
@@ -145,6 +148,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     code = 0
     try:
         t0 = time.monotonic()
+        if PLANT in args.nodes:
+            while not monitor.matched(set(others)) and not suite.dead():
+                time.sleep(0.05)
+                if time.monotonic() - t0 > WAIT_FOR_GRAPH_S:
+                    break
+            suite.start([PLANT])
         while not monitor.all_up():
             time.sleep(0.05)
             if suite.dead():
