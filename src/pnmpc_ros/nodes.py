@@ -144,6 +144,20 @@ class SuiteNode(Node):
                 return k
         return None
 
+    def subscribe_state(self) -> None:
+        """The measured state, /joint_states and /base/odom, into self.js and self.odom."""
+        self.js, self.odom = StampedStore(), StampedStore()
+        self.sub(topo.JOINT_STATES, JointState, self.js)
+        self.sub(topo.BASE_ODOM, Odometry, self.odom)
+
+    def next_state(self, *others: StampedStore) -> tuple[int, np.ndarray, np.ndarray] | None:
+        """(stamp, q, v) of the newest unhandled sample whose inputs (and ``others``) are all in."""
+        ns = self.newest_complete(self.js, self.odom, *others)
+        if ns is None:
+            return None
+        q, v = m.state_from_msgs(self.layout, self.js.get(ns), self.odom.get(ns))
+        return ns, q, v
+
     def publish_outputs(self, ns: int, outputs: list[tuple[Any, Any]]) -> None:
         for publisher, msg in outputs:
             publisher.publish(msg)
@@ -171,13 +185,6 @@ class SuiteNode(Node):
 
     def _step(self) -> None:  # overridden
         raise NotImplementedError
-
-
-def _state_stores(node: SuiteNode) -> tuple[StampedStore, StampedStore]:
-    js, odom = StampedStore(), StampedStore()
-    node.sub(topo.JOINT_STATES, JointState, js)
-    node.sub(topo.BASE_ODOM, Odometry, odom)
-    return js, odom
 
 
 class PlantSimulator(SuiteNode):
@@ -330,7 +337,7 @@ class ProcessModelNode(SuiteNode):
 
     def __init__(self) -> None:
         super().__init__(topo.PROCESS)
-        self.js, self.odom = _state_stores(self)
+        self.subscribe_state()
         self.cmd = StampedStore()
         self.sub(topo.COMMAND, JointState, self.cmd)
         self.p_out = self.pub(topo.MODEL_OUTPUT, JointState)
@@ -340,10 +347,10 @@ class ProcessModelNode(SuiteNode):
         self.start_stepping()
 
     def _step(self) -> None:
-        ns = self.newest_complete(self.js, self.odom)
-        if ns is None:
+        state = self.next_state()
+        if state is None:
             return
-        q, v = m.state_from_msgs(self.layout, self.js.get(ns), self.odom.get(ns))
+        ns, q, v = state
         d = y_m = None
         if self.prev is not None and self.prev[0] == ns - self.Ts_ns:
             if self.mode == "lockstep":
@@ -370,7 +377,7 @@ class KinematicsNode(SuiteNode):
 
     def __init__(self) -> None:
         super().__init__(topo.KINEMATICS)
-        self.js, self.odom = _state_stores(self)
+        self.subscribe_state()
         self.p_state = self.pub(topo.TASK_STATE, JointState)
         self.p_jac = self.pub(topo.JACOBIAN, Float64MultiArray)
         self.p_jdv = self.pub(topo.JDOT_V, Float64MultiArray)
@@ -380,10 +387,10 @@ class KinematicsNode(SuiteNode):
         self.start_stepping()
 
     def _step(self) -> None:
-        ns = self.newest_complete(self.js, self.odom)
-        if ns is None:
+        state = self.next_state()
+        if state is None:
             return
-        q, v = m.state_from_msgs(self.layout, self.js.get(ns), self.odom.get(ns))
+        ns, q, v = state
         task_kinematics(self.model, self.ws, q, v)
         outputs = [
             (self.p_state, m.task_vector_msg(self.layout, ns, self.ws.mu, self.ws.mudot)),
@@ -462,7 +469,7 @@ class ControllerNode(SuiteNode):
         self.controller = PnmpcController(self.model, self.settings, make_reference(
             self.settings.reference, self.layout, initial_task_pose(self.model)))  # fmt: skip
         self.add_on_set_parameters_callback(self._on_parameters)
-        self.js, self.odom = _state_stores(self)
+        self.subscribe_state()
         self.bias_store, self.ref_store = StampedStore(), StampedStore()
         self.sub(topo.BIAS, JointState, self.bias_store)
         self.sub(topo.REFERENCE_TOPIC, JointTrajectory, self.ref_store)
@@ -484,14 +491,14 @@ class ControllerNode(SuiteNode):
         return SetParametersResult(successful=True)
 
     def _step(self) -> None:
-        ns = self.newest_complete(self.js, self.odom, self.bias_store, self.ref_store)
-        if ns is None:
+        state = self.next_state(self.bias_store, self.ref_store)
+        if state is None:
             return
-        odom, b, ref = self.odom.get(ns), self.bias_store.get(ns), self.ref_store.get(ns)
+        ns, q, v = state
+        b, ref = self.bias_store.get(ns), self.ref_store.get(ns)
         if self._new_weights is not None:
             self.controller.set_weights(self._new_weights)
             self._new_weights = None
-        q, v = m.state_from_msgs(self.layout, self.js.get(ns), odom)
         d = m.parse_task_vector(self.layout, b)
         self.controller.reference = SampledReference(*m.parse_reference(self.layout, ref))
         out = self.controller.step(ns * 1e-9, q, v, d)
