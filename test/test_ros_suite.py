@@ -97,8 +97,25 @@ def test_suite_shows_its_five_nodes_and_typed_topics_in_the_ros_graph(lockstep_r
     for name in (topo.JOINT_STATES.name, "/left/ee_pose", topo.COMMAND.name, topo.DIAGNOSTICS.name, topo.BIAS.name,
                  topo.TASK_STATE.name, topo.ROBOT_DESCRIPTION.name):  # fmt: skip
         assert p["counts"].get(name, 0) >= 1, name
-    # every sample of the run was seen once per sample topic (0.6 s at 2 ms: 301 samples)
-    assert 250 <= p["counts"][topo.JOINT_STATES.name] <= 320
+    # From the moment this probe was matched (discovery takes a moment) to the end of the run,
+    # every sample arrived once: 0.6 s at 2 ms is 301 samples.
+    stamps = sorted(int(k) for k in p["ee"])
+    assert stamps[-1] == 600_000_000 and stamps[0] <= 100_000_000
+    assert np.all(np.diff(stamps) == 2_000_000)
+    seen = len(stamps)
+    # and every documented topic carries its type at roughly its rate
+    raw = p["raw_counts"]
+    for t in topo.all_topics():
+        n = raw.get(t.name, 0)
+        if t.rate == topo.SAMPLE and t.qos is topo.RELIABLE:
+            per_sample = 2 if t is topo.REFERENCE_TOPIC else 1  # the reference goes out one sample ahead
+            assert 0.9 * seen <= n <= per_sample * 301 + 2, (t.name, n, seen)
+        elif t is topo.CLOCK_TOPIC:
+            assert n >= 100, n  # best effort: most, not necessarily all
+        elif t is topo.MARKERS:
+            assert 0.9 * seen / 20 <= n <= 16, n  # every 20th sample
+        else:
+            assert n >= 1, (t.name, n)
 
 
 def test_lockstep_run_reproduces_the_offline_simulation(lockstep_run, model: RobotModel) -> None:
@@ -262,3 +279,14 @@ def test_plant_side_and_controller_side_on_two_hosts_close_the_loop(tmp_path) ->
         assert err[-1] < 0.5 * err[0]  # the controller on the other host is steering the plant
     finally:
         _netns_cleanup(pair)
+
+
+def test_start_options_reach_the_nodes_over_the_params_file(tmp_path) -> None:
+    """--controller and --duration override the params file's own node sections."""
+    out = tmp_path / "run"
+    suite = _start(DOMAIN + 7, "--duration", "0.2", "--controller", "passivity", "--quiet", "--out", str(out))
+    assert suite.wait(timeout=150) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["duration_s"] == pytest.approx(0.2, abs=0.005)  # the plant stopped at --duration
+    with np.load(out / "trajectory.npz") as z:
+        assert np.all(z["solve_time_s"] == 0.0)  # the passivity law solves no QP

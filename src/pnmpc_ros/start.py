@@ -48,15 +48,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _node_command(name: str, args: argparse.Namespace) -> list[str]:
     cmd = [sys.executable, "-m", "pnmpc_ros.node", name, "--ros-args", "--params-file", args.params_file,
-           "-p", f"mode:={args.mode}"]  # fmt: skip
+           "-p", f"{name}:mode:={args.mode}"]  # fmt: skip
+    # Node-qualified: a node's own section in the params file outranks a plain -p.
     if name == PLANT:
-        cmd += ["-p", f"duration_s:={float(args.duration)}"]
+        cmd += ["-p", f"{PLANT}:duration_s:={float(args.duration)}"]
         # Start the loop once every suite node that reads the samples, and this script's monitor
         # (one subscription, two when recording), is matched: nobody misses the first samples.
         readers = len(topo.JOINT_STATES.subscribers) if set(args.nodes) != {PLANT} else 0
-        cmd += ["-p", f"wait_for_subscribers:={readers + (2 if args.out else 1)}"]
-    if name == "pnmpc_controller" and args.controller:
-        cmd += ["-p", f"variant:={args.controller}"]
+        cmd += ["-p", f"{PLANT}:wait_for_subscribers:={readers + (2 if args.out else 1)}"]
+    if name == topo.CONTROLLER and args.controller:
+        cmd += ["-p", f"{topo.CONTROLLER}:variant:={args.controller}"]
     return cmd
 
 

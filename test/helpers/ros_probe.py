@@ -68,13 +68,37 @@ def main() -> None:
                topo.PLANT_DIAGNOSTICS, topo.BIAS, topo.TASK_STATE, topo.ROBOT_DESCRIPTION]  # fmt: skip
     for t in watched:
         node.create_subscription(TYPES[t.type], t.name, counter(t.name), t.qos)
+    # every documented topic, subscribed serialized (no decoding), its type resolved by name
+    import importlib
+
+    raw_counts: dict[str, int] = {}
+
+    def raw_counter(name: str):
+        def cb(_msg: bytes) -> None:
+            raw_counts[name] = raw_counts.get(name, 0) + 1
+
+        return cb
+
+    for t in topo.all_topics():
+        pkg, _, type_name = t.type.split("/")
+        msg_type = getattr(importlib.import_module(f"{pkg}.msg"), type_name)
+        node.create_subscription(msg_type, t.name, raw_counter(t.name), t.qos, raw=True)
     bad_pub = node.create_publisher(JointState, topo.COMMAND.name, topo.COMMAND.qos)
+    def snapshot() -> dict:
+        return {"nodes": sorted(node.get_node_names()),
+                "topics": {n: t for n, t in node.get_topic_names_and_types()}}
+
+    graph = None
     t0 = time.monotonic()
     sent_bad = False
     last_batch = [0.0]
     while time.monotonic() - t0 < args.seconds:
         rclpy.spin_once(node, timeout_sec=0.05)
         if args.until_sim_time and sim_time[0] >= args.until_sim_time - 1e-9:
+            graph = snapshot()  # while the suite is still up
+            t_end = time.monotonic() + 1.0  # the last sample's other topics are still on their way
+            while time.monotonic() < t_end:
+                rclpy.spin_once(node, timeout_sec=0.05)
             break
         # Send the batch of four bad commands; again every 1.5 s until the plant has seen one
         # (its side of discovery may lag ours), then no more.
@@ -97,10 +121,10 @@ def main() -> None:
                 bad_pub.publish(b)
             sent_bad = True
             del good
-    graph = {"nodes": sorted(node.get_node_names()),
-             "topics": {n: t for n, t in node.get_topic_names_and_types()}}
+    if graph is None:
+        graph = snapshot()
     rates = {k: (counts[k] - 1) / (v[1] - v[0]) if v[1] > v[0] else 0.0 for k, v in first_last.items()}
-    json.dump({"graph": graph, "counts": counts, "rates_per_wall_s": rates, "ee": ee,
+    json.dump({"graph": graph, "counts": counts, "raw_counts": raw_counts, "rates_per_wall_s": rates, "ee": ee,
                "plant_diag": plant_diag[-1] if plant_diag else {}, "joint_finite": joint_finite[0],
                "sim_time": sim_time[0], "sent_bad": sent_bad}, open(args.out, "w"))
     node.destroy_node()
