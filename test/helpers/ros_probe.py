@@ -94,8 +94,9 @@ def main() -> None:
     last_batch = [0.0]
     while time.monotonic() - t0 < args.seconds:
         rclpy.spin_once(node, timeout_sec=0.05)
+        if graph is None and args.until_sim_time and sim_time[0] >= 0.5 * args.until_sim_time:
+            graph = snapshot()  # mid-run, while every node is surely up
         if args.until_sim_time and sim_time[0] >= args.until_sim_time - 1e-9:
-            graph = snapshot()  # while the suite is still up
             t_end = time.monotonic() + 1.0  # the last sample's other topics are still on their way
             while time.monotonic() < t_end:
                 rclpy.spin_once(node, timeout_sec=0.05)
