@@ -134,7 +134,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     cfg = default_config_dir()
-    parser = argparse.ArgumentParser(prog="pnmpc", description=__doc__)
+    parser = argparse.ArgumentParser(prog="pnmpc", description="Passivity-based NMPC of a free-flying two-arm space robot (Kalaycioglu & De Ruiter 2023): offline simulation and comparison, and the ROS 2 node suite.")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def common(p: argparse.ArgumentParser) -> None:
