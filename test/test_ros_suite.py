@@ -294,3 +294,14 @@ def test_start_options_reach_the_nodes_over_the_params_file(tmp_path) -> None:
     assert m["duration_s"] == pytest.approx(0.2, abs=0.005)  # the plant stopped at --duration
     with np.load(out / "trajectory.npz") as z:
         assert np.all(z["solve_time_s"] == 0.0)  # the passivity law solves no QP
+
+
+def test_realtime_mode_runs_on_the_wall_clock_and_stops_cleanly(tmp_path) -> None:
+    """Realtime: the plant steps whatever arrives (docs/performance.md: the loop cannot keep up yet)."""
+    out = tmp_path / "rt"
+    suite = _start(DOMAIN + 8, "--mode", "realtime", "--duration", "0.5", "--quiet", "--out", str(out))
+    assert suite.wait(timeout=150) == 0, suite.stderr.read() if suite.stderr else ""
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["duration_s"] >= 0.45  # the plant ran to the end on the wall clock
+    assert m["samples"] >= 1  # and the controller answered samples (only some: it cannot keep up yet)
+    assert _node_processes(DOMAIN + 8) == []

@@ -25,7 +25,8 @@ DIAG_FLOATS = ("V", "supply_rate", "passivity_margin", "passivity_scale")
 
 
 class Monitor(Node):
-    def __init__(self, expected: set[str], record: RobotModel | None = None, arm: str = "left") -> None:
+    def __init__(self, expected: set[str], record: RobotModel | None = None, arm: str = "left",
+                 mode: str = "lockstep") -> None:  # fmt: skip
         super().__init__("pnmpc_start_monitor")
         self.expected = expected
         self.sim_time = 0.0
@@ -37,8 +38,8 @@ class Monitor(Node):
         self.raw: dict[str, list[bytes]] = {}
         self.types: dict[str, type] = {}
         self.recorded: set[str] = set()
-        self.create_subscription(JointState, topo.JOINT_STATES.name, self._on_state, topo.JOINT_STATES.qos)
-        self.create_subscription(DiagnosticArray, topo.DIAGNOSTICS.name, self._on_diag, topo.DIAGNOSTICS.qos)
+        self.create_subscription(JointState, topo.JOINT_STATES.name, self._on_state, topo.JOINT_STATES.qos_for(mode))
+        self.create_subscription(DiagnosticArray, topo.DIAGNOSTICS.name, self._on_diag, topo.DIAGNOSTICS.qos_for(mode))
         if record is not None:
             # Serialized subscriptions: a callback only appends bytes, decoded after the run.
             def keep(key: str):  # noqa: ANN202
@@ -52,7 +53,7 @@ class Monitor(Node):
                                          (topo.DIAGNOSTICS, DiagnosticArray, "diag")):  # fmt: skip
                 self.types[key] = msg_type
                 self.recorded.add(topic.name)
-                self.create_subscription(msg_type, topic.name, keep(key), topic.qos, raw=True)
+                self.create_subscription(msg_type, topic.name, keep(key), topic.qos_for(mode), raw=True)
 
     def _on_state(self, msg: JointState) -> None:
         self.sim_time = max(self.sim_time, m.from_stamp(msg.header.stamp) * 1e-9)

@@ -491,11 +491,20 @@ class ControllerNode(SuiteNode):
         return SetParametersResult(successful=True)
 
     def _step(self) -> None:
-        state = self.next_state(self.bias_store, self.ref_store)
-        if state is None:
-            return
-        ns, q, v = state
-        b, ref = self.bias_store.get(ns), self.ref_store.get(ns)
+        if self.mode == "lockstep":  # exact: this sample's bias and reference
+            state = self.next_state(self.bias_store, self.ref_store)
+            if state is None:
+                return
+            ns, q, v = state
+            b, ref = self.bias_store.get(ns), self.ref_store.get(ns)
+        else:  # realtime: answer the newest state at once, with the newest bias and reference in
+            state = self.next_state()
+            if state is None:
+                return
+            ns, q, v = state
+            b, ref = self.bias_store.at_or_before(ns), self.ref_store.at_or_before(ns)
+            if b is None or ref is None:
+                return
         if self._new_weights is not None:
             self.controller.set_weights(self._new_weights)
             self._new_weights = None

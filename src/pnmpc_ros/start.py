@@ -131,7 +131,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     rclpy.init()
     # The monitor exists before the nodes do, so that the plant's first samples find it matched.
-    monitor = Monitor(set(args.nodes), record, arm if record is not None else "left")
+    monitor = Monitor(set(args.nodes), record, arm if record is not None else "left", mode=args.mode)
     # The plant starts last: when it publishes its first sample, every other local node (and, when
     # recording, each of the monitor's subscriptions to their topics) is already matched.
     others = [n for n in args.nodes if n != PLANT]
