@@ -306,3 +306,22 @@ def test_realtime_mode_runs_on_the_wall_clock_and_stops_cleanly(tmp_path) -> Non
     # closed: some samples were answered (only some: it cannot keep up yet).
     assert m["samples"] >= 1
     assert _node_processes(DOMAIN + 8) == []
+
+
+def test_every_node_answers_parameter_requests(tmp_path) -> None:
+    """What `ros2 param get /NODE mode` does, for each of the five nodes."""
+    domain = DOMAIN + 9
+    suite = _start(domain, "--duration", "0", "--quiet")
+    _wait_line(suite, "nodes up", 90)
+    try:
+        for name in topo.NODES:
+            out = tmp_path / f"{name}.json"
+            r = subprocess.run([sys.executable, str(PROBE.with_name("param_probe.py")), str(out), f"/{name}",
+                                "--get-only"], env=_env(domain), capture_output=True, text=True, timeout=90)  # fmt: skip
+            assert r.returncode == 0, (name, r.stderr)
+            values = json.loads(out.read_text())["values"]
+            assert values["mode"] == "lockstep" and values["use_sim_time"] is True, (name, values)
+            assert values["robot_config"].endswith("robot.yaml")
+    finally:
+        suite.send_signal(signal.SIGINT)
+        assert suite.wait(timeout=30) == 0

@@ -25,10 +25,17 @@ def main() -> None:
         rclpy.spin_until_future_complete(node, fut, timeout_sec=10.0)
         return fut.result()
 
-    names = ["variant", "horizon", "weights.velocity", "mode", "use_sim_time"]
+    get_only = len(sys.argv) > 3 and sys.argv[3] == "--get-only"
+    names = ["mode", "use_sim_time", "robot_config"] if get_only else [
+        "variant", "horizon", "weights.velocity", "mode", "use_sim_time"]  # fmt: skip
     got = run(client.get_parameters(names))
     values = {n: Parameter.from_parameter_msg(type("P", (), {"name": n, "value": v})()).value
               for n, v in zip(names, got.values)}  # fmt: skip
+    if get_only:
+        json.dump({"values": values}, open(out, "w"))
+        node.destroy_node()
+        rclpy.shutdown()
+        return
     results = {}
     for name, value in (("weights.velocity", 5.0), ("weights.velocity", -1.0), ("horizon", 20)):
         r = run(client.set_parameters([Parameter(name, value=value)]))
