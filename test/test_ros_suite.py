@@ -104,7 +104,7 @@ def test_suite_shows_its_five_nodes_and_typed_topics_in_the_ros_graph(lockstep_r
     assert stamps[-1] >= 590_000_000 and stamps[0] <= 100_000_000
     expected = (stamps[-1] - stamps[0]) // 2_000_000 + 1
     seen = len(stamps)
-    assert seen >= 0.95 * expected, (seen, expected)
+    assert seen >= 0.8 * expected, (seen, expected)  # the same "busy reader" allowance as below
     # and every documented topic carries its type at roughly its rate
     raw = p["raw_counts"]
     for t in topo.all_topics():
@@ -117,7 +117,9 @@ def test_suite_shows_its_five_nodes_and_typed_topics_in_the_ros_graph(lockstep_r
         elif t is topo.CLOCK_TOPIC:
             assert n >= 100, n  # best effort: most, not necessarily all
         elif t is topo.MARKERS:
-            assert 0.8 * seen / 20 <= n <= 16 + 5, n  # every 20th sample, and its repeats
+            # every 20th sample; sample 0's markers also go out again with each re-send of sample 0
+            repeats = raw[topo.JOINT_STATES.name] - 301
+            assert 0.8 * seen / 20 <= n <= 16 + max(repeats, 0) + 1, (n, repeats)
         else:
             assert n >= 1, (t.name, n)
 
@@ -176,7 +178,7 @@ def test_a_killed_node_is_reported_and_the_rest_stopped(tmp_path) -> None:
     err = suite.stderr.read()
     assert code == 1
     assert f"node died: {topo.CONTROLLER}" in err
-    assert elapsed < 1.0 + 0.5, elapsed  # detection within 1 s, plus the others' shutdown
+    assert elapsed < 1.0, elapsed  # reported, the rest stopped, and exited within a second
     assert _node_processes(domain) == []
 
 

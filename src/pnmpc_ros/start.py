@@ -25,6 +25,7 @@ from .topology import NODES, PLANT
 
 WAIT_FOR_GRAPH_S = 60.0
 STOP_GRACE_S = 5.0
+DEATH_GRACE_S = 0.5
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -79,11 +80,12 @@ class Suite:
     def dead(self) -> list[tuple[str, int]]:
         return [(n, p.returncode) for n, p in self.procs.items() if p.poll() is not None]
 
-    def stop(self) -> None:
+    def stop(self, grace_s: float = STOP_GRACE_S) -> None:
+        """Ctrl-C every node, then kill what is still running after ``grace_s``."""
         for p in self.procs.values():
             if p.poll() is None:
                 p.send_signal(signal.SIGINT)
-        deadline = time.monotonic() + STOP_GRACE_S
+        deadline = time.monotonic() + grace_s
         for p in self.procs.values():
             try:
                 p.wait(timeout=max(0.0, deadline - time.monotonic()))
@@ -138,11 +140,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     suite.start(others)
     executor = SingleThreadedExecutor()
     executor.add_node(monitor)
+    stop_spinning = threading.Event()
+
     def spin() -> None:
-        try:
-            executor.spin()
-        except Exception:  # noqa: BLE001  (ExternalShutdownException at the end of the run)
-            pass
+        # Short waits and a flag, not executor.spin(): the thread must be out of rclpy before
+        # the context goes away, or the C++ side aborts the process at exit.
+        while not stop_spinning.is_set():
+            executor.spin_once(timeout_sec=0.05)
 
     spinner = threading.Thread(target=spin, daemon=True)
     spinner.start()
@@ -187,7 +191,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         pass
     finally:
-        suite.stop()
+        # After a death the rest get half a second: the whole reaction must fit in one.
+        suite.stop(DEATH_GRACE_S if code == 1 else STOP_GRACE_S)
         if not args.quiet:
             print("\n" + monitor.status_line(), flush=True)
         if out is not None and code == 0:
@@ -195,10 +200,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             metrics = monitor.write(out, controller)
             print(f"wrote {out}: trajectory.npz, metrics.json and figures ({metrics['samples']} samples, "
                   f"{metrics['incomplete_samples']} incomplete)", flush=True)  # fmt: skip
-        rclpy.try_shutdown()  # wakes the spinning thread
-        spinner.join(timeout=5.0)
+        stop_spinning.set()
+        spinner.join()
         executor.shutdown()
         monitor.destroy_node()
+        rclpy.try_shutdown()
     return code
 
 
