@@ -305,6 +305,10 @@ class PlantSimulator(SuiteNode):
 
     def _step(self) -> None:
         if self.done:
+            # Keep showing the final sample, so that a late joiner (the start script's monitor)
+            # still learns that the run reached its end.
+            if not self.counts.get("diverged") and time.monotonic() - self._sent_at > RESEND_S:
+                self._publish_sample()
             return
         if self._sent_at < 0:
             if self.p_js.get_subscription_count() >= self.wait_for:
