@@ -243,9 +243,7 @@ class PnmpcController:
             b = self.node_block[j]
             self._E[r, :, b * n : (b + 1) * n] = np.eye(n)
         self._W_blocks = np.zeros((self.nu, self.nu))
-        Wm = settings.weights.input * self.Winv_metric
-        for b, count in enumerate(self.blocks):
-            self._W_blocks[b * n : (b + 1) * n, b * n : (b + 1) * n] = self.Ts * count * Wm
+        self.set_weights(settings.weights)
         self._T_full = np.kron(np.eye(len(self.blocks)), self.T_blk)
         self._xf = np.empty((self.Np + 1, 2 * n))
         self._S = np.zeros((self.Np + 1, 2 * n, self.nu))
