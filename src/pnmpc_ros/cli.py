@@ -14,11 +14,16 @@ import numpy as np
 
 from plant_sim.errors import PlantError
 from plant_sim.plant import PlantSettings, load_plant_settings
-from pnmpc_core.controller import ControllerSettings, even_blocking, load_controller_settings
+from pnmpc_core.controller import (
+    ControllerSettings,
+    even_blocking,
+    load_controller_settings,
+)
 from pnmpc_core.description import default_config_dir
 from pnmpc_core.errors import PnmpcError
 from pnmpc_core.model import RobotModel
 
+from .bagtools import add_parsers
 from .errors import SuiteError
 from .figures import comparison_figure
 from .offline import CONTROLLERS, run_scenario
@@ -26,7 +31,7 @@ from .outputs import prepare_out, write_run
 from .progress import ProgressBar
 
 
-def _number(kind: type, minimum: float, *, strict: bool, message: str):  # noqa: ANN202
+def _number(kind: type, minimum: float, *, strict: bool, message: str):
     """An argparse type: a finite int or float, >= (or > when strict) minimum."""
     noun = "an integer" if kind is int else "a number"
 
@@ -165,15 +170,27 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.set_defaults(func=cmd_compare)
 
     sub.add_parser("start", help="start the ROS 2 node suite (pnmpc start --help)", add_help=False)
+    sub.add_parser("record", help="record a running suite to a rosbag2 MCAP bag (pnmpc record --help)", add_help=False)
+    sub.add_parser("replay", help="publish a bag's messages again (pnmpc replay --help)", add_help=False)
+    add_parsers(sub)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if argv[:1] == ["start"]:  # the start script has its own parser (and ROS imports)
+    # The ROS commands have their own parsers (and import rclpy; the offline ones do not).
+    if argv[:1] == ["start"]:
         from .start import main as start_main
 
         return start_main(argv[1:])
+    if argv[:1] == ["record"]:
+        from .recorder import main as record_main
+
+        return record_main(argv[1:])
+    if argv[:1] == ["replay"]:
+        from .player import main as replay_main
+
+        return replay_main(argv[1:])
     parser = build_parser()
     args = parser.parse_args(argv)
     try:

@@ -5,23 +5,19 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped, WrenchStamped
-from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from trajectory_msgs.msg import JointTrajectory
 
-from pnmpc_core.model import RobotModel, task_kinematics
+from pnmpc_core.model import RobotModel
 
 from . import messages as m
 from . import topology as topo
 from .offline import scenario_metrics
-
-DIAG_FLOATS = ("V", "supply_rate", "passivity_margin", "passivity_scale")
+from .ros_types import message_class
+from .run_arrays import run_arrays, run_topics
 
 
 class Monitor(Node):
@@ -42,15 +38,12 @@ class Monitor(Node):
         self.create_subscription(DiagnosticArray, topo.DIAGNOSTICS.name, self._on_diag, topo.DIAGNOSTICS.qos_for(mode))
         if record is not None:
             # Serialized subscriptions: a callback only appends bytes, decoded after the run.
-            def keep(key: str):  # noqa: ANN202
+            def keep(key: str):
                 store = self.raw.setdefault(key, [])
                 return store.append
 
-            for topic, msg_type, key in ((topo.JOINT_STATES, JointState, "js"), (topo.BASE_ODOM, Odometry, "odom"),
-                                         (topo.ee_pose_topic(arm), PoseStamped, "ee"),
-                                         (topo.CONTACT, WrenchStamped, "contact"), (topo.COMMAND, JointState, "cmd"),
-                                         (topo.REFERENCE_TOPIC, JointTrajectory, "ref"),
-                                         (topo.DIAGNOSTICS, DiagnosticArray, "diag")):  # fmt: skip
+            for key, topic in run_topics(arm).items():
+                msg_type = message_class(topic.type)
                 self.types[key] = msg_type
                 self.recorded.add(topic.name)
                 self.create_subscription(msg_type, topic.name, keep(key), topic.qos_for(mode), raw=True)
@@ -71,6 +64,10 @@ class Monitor(Node):
         topics = [t for t in topo.all_topics() if t.publisher in nodes and
                   (t.name in (topo.DIAGNOSTICS.name,) or (self.model is not None and t.name in self.recorded))]
         return all(self.count_publishers(t.name) >= 1 for t in topics)
+
+    def subscribed(self, node: str, topics: list[str]) -> bool:
+        """Has ``node`` subscribed to every one of ``topics``?"""
+        return all(any(i.node_name == node for i in self.get_subscriptions_info_by_topic(t)) for t in topics)
 
     def missing(self) -> set[str]:
         return self.expected - set(self.get_node_names())
@@ -96,50 +93,10 @@ class Monitor(Node):
     def arrays(self) -> tuple[dict[str, np.ndarray], int]:
         """The recorded samples as ``pnmpc simulate``'s arrays, and how many samples were incomplete."""
         assert self.model is not None
-        lay = self.model.layout
         from rclpy.serialization import deserialize_message
 
-        rec: dict[str, dict[int, Any]] = {}
-        for key, blobs in self.raw.items():
-            msgs = (deserialize_message(b, self.types[key]) for b in list(blobs))
-            rec[key] = {m.from_stamp(msg.header.stamp): msg for msg in msgs}
-        rec["diag"] = {k: {kv.key: kv.value for kv in msg.status[0].values} for k, msg in rec["diag"].items()}
-        stamps = sorted(rec["js"])
-        need = ("odom", "ee", "contact", "ref", "cmd", "diag")
-        full = [ns for ns in stamps if all(ns in rec[k] for k in need)]
-        pos = lay.ee_position_slice(lay.arm_index(self.arm))
-        out: dict[str, list[Any]] = {k: [] for k in ("t", "q", "v", "tau", "contact_force", "ee_position",
-                                                     "ee_reference", "ee_velocity_reference", "fallback",
-                                                     "solve_time_s", "step_time_s", "constraint_imposed",
-                                                     *DIAG_FLOATS)}  # fmt: skip
-        for ns in full:
-            q, v = m.state_from_msgs(lay, rec["js"][ns], rec["odom"][ns])
-            mu, mud, _ = m.parse_reference(lay, rec["ref"][ns])
-            p = rec["ee"][ns].pose.position
-            f = rec["contact"][ns].wrench.force
-            d = rec["diag"][ns]
-            out["t"].append(ns * 1e-9)
-            out["q"].append(q)
-            out["v"].append(v)
-            out["tau"].append(m.parse_command(lay, rec["cmd"][ns]))
-            out["contact_force"].append([f.x, f.y, f.z])
-            out["ee_position"].append([p.x, p.y, p.z])
-            out["ee_reference"].append(mu[0, pos])
-            out["ee_velocity_reference"].append(mud[0, pos])
-            out["fallback"].append(d.get("fallback") == "True")
-            out["constraint_imposed"].append(d.get("constraint_imposed") == "True")
-            out["solve_time_s"].append(float(d.get("solve_time_ms", "nan")) * 1e-3)
-            out["step_time_s"].append(float(d.get("step_time_ms", "nan")) * 1e-3)
-            for k in DIAG_FLOATS:
-                out[k].append(float(d.get(k, "nan")))
-        arrays = {k: np.asarray(v) for k, v in out.items()}
-        ws = self.model.create_workspace()
-        ee_vel = np.zeros((len(full), 3))
-        for i, (q, v) in enumerate(zip(arrays["q"], arrays["v"])):
-            task_kinematics(self.model, ws, q, v)
-            ee_vel[i] = ws.mudot[pos]
-        arrays["ee_velocity"] = ee_vel
-        return arrays, len(stamps) - len(full)
+        decoded = {key: [deserialize_message(b, self.types[key]) for b in list(blobs)] for key, blobs in self.raw.items()}
+        return run_arrays(self.model, decoded, self.arm)
 
     def write(self, out: Path, controller: str) -> dict:
         from .outputs import write_run

@@ -12,13 +12,13 @@ from . import ensure_ros_environment
 
 ensure_ros_environment()
 
-import rclpy  # noqa: E402
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor  # noqa: E402
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
-from pnmpc_core.errors import PnmpcError  # noqa: E402
-from plant_sim.errors import PlantError  # noqa: E402
+from plant_sim.errors import PlantError
+from pnmpc_core.errors import PnmpcError
 
-from .nodes import NODE_CLASSES  # noqa: E402
+from .nodes import NODE_CLASSES
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -35,7 +35,13 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from plant_sim.errors import PlantError
 from plant_sim.plant import Plant, load_plant_settings
-from pnmpc_core.controller import VARIANTS, PnmpcController, WeightSettings, even_blocking, load_controller_settings
+from pnmpc_core.controller import (
+    VARIANTS,
+    PnmpcController,
+    WeightSettings,
+    even_blocking,
+    load_controller_settings,
+)
 from pnmpc_core.description import default_config_dir
 from pnmpc_core.errors import PnmpcError
 from pnmpc_core.model import RobotModel, task_kinematics
@@ -84,6 +90,21 @@ class StampedStore:
         return None
 
 
+class CountingPublisher:
+    """A publisher that counts what it sends, for the node's status report."""
+
+    def __init__(self, publisher: Any) -> None:
+        self.publisher = publisher
+        self.count = 0
+
+    def publish(self, msg: Any) -> None:
+        self.publisher.publish(msg)
+        self.count += 1
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.publisher, name)
+
+
 class SuiteNode(Node):
     """Common parameters and configuration loading; a bad value refuses to start."""
 
@@ -109,6 +130,9 @@ class SuiteNode(Node):
         self.done_ns = -1
         self._seen_puts = 0
         self._outputs: list[tuple[Any, Any]] = []
+        self._counted: dict[str, CountingPublisher] = {}
+        self._p_status = self.create_publisher(DiagnosticArray, topo.NODE_STATUS.name, topo.NODE_STATUS.qos)
+        self.create_timer(topo.NODE_STATUS_PERIOD_S, self.publish_status, clock=WALL)
 
     def next_sample(self, trigger: StampedStore) -> int | None:
         """The newest sample's stamp if it has not been handled yet.
@@ -129,15 +153,24 @@ class SuiteNode(Node):
         return ns
 
     def newest_complete(self, trigger: StampedStore, *others: StampedStore) -> int | None:
-        """The newest unhandled sample whose inputs have all arrived.
+        """The unhandled sample to answer now, once its inputs have all arrived.
 
-        In lockstep that is always the newest sample; in realtime a slower input must not starve
+        In lockstep that is the oldest unhandled sample; in realtime it is the newest, but a slower input must not starve
         the node while newer samples keep coming, so an older complete sample is taken.
         """
         ns = self.next_sample(trigger)
         if ns is None:
             return None
-        for k in trigger.stamps_newest_first():
+        stamps = trigger.stamps_newest_first()
+        if self.mode == "lockstep":
+            # Every sample, in order: the oldest unhandled one, once all its inputs are in. (The
+            # plant never runs ahead, but a bag replayed into a node may.)
+            pending = [k for k in stamps if k > self.done_ns]
+            if not pending:
+                return None
+            k = pending[-1]
+            return k if all(o.get(k) is not None for o in others) else None
+        for k in stamps:
             if k <= self.done_ns:
                 return None
             if all(o.get(k) is not None for o in others):
@@ -164,8 +197,15 @@ class SuiteNode(Node):
         self._outputs = outputs
         self.done_ns = ns
 
-    def pub(self, topic: topo.Topic, msg_type: type) -> Any:
-        return self.create_publisher(msg_type, topic.name, topic.qos_for(self.mode))
+    def pub(self, topic: topo.Topic, msg_type: type) -> CountingPublisher:
+        p = CountingPublisher(self.create_publisher(msg_type, topic.name, topic.qos_for(self.mode)))
+        self._counted[topic.name] = p
+        return p
+
+    def publish_status(self) -> None:
+        """How many messages this node has published on each topic (so far, as of this message)."""
+        vals = [(f"published {name}", p.count) for name, p in self._counted.items()]
+        self._p_status.publish(m.diagnostics_msg(max(self.done_ns, 0), self.get_name(), 0, "publication counts", vals))
 
     def sub(self, topic: topo.Topic, msg_type: type, store: StampedStore) -> Any:
         """Subscribe: the callback stores, then runs the step, which acts once a sample is complete.
@@ -200,7 +240,11 @@ class PlantSimulator(SuiteNode):
         self.declare_parameter("wait_for_subscribers", 0, ParameterDescriptor(
             description="publish the first sample only once /joint_states has this many subscriptions",
             read_only=True))  # fmt: skip
+        self.declare_parameter("wait_for_node", "", ParameterDescriptor(
+            description="publish the first sample only once this node (a recorder) subscribes to every plant topic",
+            read_only=True))  # fmt: skip
         self.wait_for = int(self.get_parameter("wait_for_subscribers").value)
+        self.wait_for_node = str(self.get_parameter("wait_for_node").value)
         self.duration = float(self.get_parameter("duration_s").value)
         self.on_bad = self.get_parameter("on_bad_command").value
         if self.on_bad not in ("hold", "safe"):
@@ -241,6 +285,12 @@ class PlantSimulator(SuiteNode):
     @property
     def ns(self) -> int:
         return self.k * self.Ts_ns
+
+    def _node_subscribed(self) -> bool:
+        if not self.wait_for_node:
+            return True
+        return all(any(i.node_name == self.wait_for_node for i in self.get_subscriptions_info_by_topic(name))
+                   for name in self._counted)  # fmt: skip
 
     def _store_command(self, msg: JointState) -> None:
         self._pending.append(msg)
@@ -311,7 +361,7 @@ class PlantSimulator(SuiteNode):
                 self._publish_sample()
             return
         if self._sent_at < 0:
-            if self.p_js.get_subscription_count() >= self.wait_for:
+            if self.p_js.get_subscription_count() >= self.wait_for and self._node_subscribed():
                 self._publish_sample()
             return
         stamp = self._take_command()

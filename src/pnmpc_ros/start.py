@@ -44,7 +44,18 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--out", default=None, help="record the run and write trajectory.npz, metrics.json and "
                     "the figures of `pnmpc simulate` to this folder (must be empty)")  # fmt: skip
     ap.add_argument("--overwrite", action="store_true", help="allow a non-empty --out")
+    ap.add_argument("--record", default=None, metavar="BAG_DIR",
+                    help="record every topic of the started nodes to this rosbag2 MCAP bag (must not exist)")  # fmt: skip
     return ap
+
+
+RECORDER = "recorder"
+RECORDER_NODE = "pnmpc_recorder"
+
+
+def recorded_topics(nodes: Sequence[str]) -> list[str]:
+    """What ``--record`` records: every topic the started nodes publish."""
+    return [t.name for t in topo.all_topics() if t.publisher in nodes or t.publisher == topo.EVERY_NODE]
 
 
 def _node_command(name: str, args: argparse.Namespace) -> list[str]:
@@ -56,7 +67,9 @@ def _node_command(name: str, args: argparse.Namespace) -> list[str]:
         # Start the loop once every suite node that reads the samples, and this script's monitor
         # (one subscription, two when recording), is matched: nobody misses the first samples.
         readers = len(topo.JOINT_STATES.subscribers) if set(args.nodes) != {PLANT} else 0
-        cmd += ["-p", f"{PLANT}:wait_for_subscribers:={readers + (2 if args.out else 1)}"]
+        cmd += ["-p", f"{PLANT}:wait_for_subscribers:={readers + (2 if args.out else 1) + bool(args.record)}"]
+        if args.record:
+            cmd += ["-p", f"{PLANT}:wait_for_node:={RECORDER_NODE}"]
     if name == topo.CONTROLLER and args.controller:
         cmd += ["-p", f"{topo.CONTROLLER}:variant:={args.controller}"]
     return cmd
@@ -77,16 +90,30 @@ class Suite:
             self.procs[name] = subprocess.Popen(_node_command(name, self.args), env=self.env,
                                                 stdin=subprocess.DEVNULL, start_new_session=True)  # fmt: skip
 
+    def start_recorder(self) -> None:
+        cmd = [sys.executable, "-m", "pnmpc_ros.recorder", self.args.record, "--topics",
+               *recorded_topics(self.args.nodes)]  # fmt: skip
+        self.procs[RECORDER] = subprocess.Popen(cmd, env=self.env, stdin=subprocess.DEVNULL, start_new_session=True)
+
     def dead(self) -> list[tuple[str, int]]:
         return [(n, p.returncode) for n, p in self.procs.items() if p.poll() is not None]
 
     def stop(self, grace_s: float = STOP_GRACE_S) -> None:
-        """Ctrl-C every node, then kill what is still running after ``grace_s``."""
-        for p in self.procs.values():
+        """Ctrl-C every node, then kill what is still running after ``grace_s``. The recorder
+        goes last, so that it has every message the nodes sent."""
+        nodes = {n: p for n, p in self.procs.items() if n != RECORDER}
+        self._stop(nodes, grace_s)
+        if RECORDER in self.procs:
+            time.sleep(0.3 if grace_s > DEATH_GRACE_S else 0.0)  # the last messages in flight
+            self._stop({RECORDER: self.procs[RECORDER]}, max(grace_s, 10.0 if grace_s > DEATH_GRACE_S else grace_s))
+
+    @staticmethod
+    def _stop(procs: dict[str, subprocess.Popen[bytes]], grace_s: float) -> None:
+        for p in procs.values():
             if p.poll() is None:
                 p.send_signal(signal.SIGINT)
         deadline = time.monotonic() + grace_s
-        for p in self.procs.values():
+        for p in procs.values():
             try:
                 p.wait(timeout=max(0.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
@@ -121,6 +148,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 2
         record = RobotModel.from_yaml(default_config_dir() / "robot.yaml")
         arm = load_controller_settings(default_config_dir() / "controller.yaml").reference.arm
+    if args.record:
+        bag = Path(args.record)
+        if bag.exists():
+            print(f"pnmpc start: error: --record {bag}: already exists (a bag is never overwritten)", file=sys.stderr)
+            return 2
+        if not bag.parent.is_dir():
+            print(f"pnmpc start: error: --record {bag}: parent folder {bag.parent} does not exist", file=sys.stderr)
+            return 2
     suite = Suite(args)
     os.environ.update({k: v for k, v in suite.env.items() if k.startswith("ROS_")})
     ensure_ros_environment()
@@ -137,6 +172,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     # The plant starts last: when it publishes its first sample, every other local node (and, when
     # recording, each of the monitor's subscriptions to their topics) is already matched.
     others = [n for n in args.nodes if n != PLANT]
+    if args.record:
+        suite.start_recorder()
     suite.start(others)
     executor = SingleThreadedExecutor()
     executor.add_node(monitor)
@@ -154,7 +191,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         t0 = time.monotonic()
         if PLANT in args.nodes:
-            while not monitor.matched(set(others)) and not suite.dead():
+            def ready() -> bool:
+                return monitor.matched(set(others)) and (
+                    not args.record or monitor.subscribed(RECORDER_NODE, recorded_topics(others)))
+
+            while not ready() and not suite.dead():
                 time.sleep(0.05)
                 if time.monotonic() - t0 > WAIT_FOR_GRAPH_S:
                     break

@@ -82,6 +82,11 @@ DIAGNOSTICS = Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", CONTR
                     "V, supply rate, passivity margin, solver status, iterations, solve time, fallback")
 PLANT_DIAGNOSTICS = Topic("/plant/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", PLANT, "1 Hz (wall)", RELIABLE,
                           "commands received, rejected (and why), late; steps taken")
+#: Published by every suite node (``publisher`` names no single one).
+EVERY_NODE = "every node"
+NODE_STATUS_PERIOD_S = 1.0
+NODE_STATUS = Topic("/pnmpc/node_status", "diagnostic_msgs/msg/DiagnosticArray", EVERY_NODE, "1 Hz (wall), per node",
+                    RELIABLE, "per node: how many messages it has published on each of its topics")
 ROBOT_DESCRIPTION = Topic("/robot_description", "std_msgs/msg/String", KINEMATICS, "once, latched", LATCHED,
                           "the URDF (the same text Pinocchio and MuJoCo load)")
 MARKERS = Topic("/robot_markers", "visualization_msgs/msg/MarkerArray", KINEMATICS, "25 Hz (sim)", RELIABLE,
@@ -95,7 +100,7 @@ def ee_pose_topic(arm: str) -> Topic:
 
 STATIC_TOPICS: tuple[Topic, ...] = (
     COMMAND, JOINT_STATES, BASE_ODOM, CONTACT, CLOCK_TOPIC, MODEL_OUTPUT, BIAS, TASK_STATE, JACOBIAN, JDOT_V,
-    REFERENCE_TOPIC, DIAGNOSTICS, PLANT_DIAGNOSTICS, ROBOT_DESCRIPTION, MARKERS,
+    REFERENCE_TOPIC, DIAGNOSTICS, PLANT_DIAGNOSTICS, NODE_STATUS, ROBOT_DESCRIPTION, MARKERS,
 )  # fmt: skip
 
 

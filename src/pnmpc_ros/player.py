@@ -1,0 +1,235 @@
+"""``pnmpc replay BAG_DIR``: publish a bag's messages again, with their recorded timing.
+
+Like ``ros2 bag play``: the serialized bytes go out unchanged, on publishers with the QoS
+recorded for each topic, at the recorded pace scaled by ``--rate``. Before the first message
+it waits (up to ``--wait``) until every subscriber already in the graph has matched, so a
+subscriber started before the player gets everything; at the end it waits for reliable
+messages to be acknowledged before it leaves.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import signal
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from . import ensure_ros_environment
+
+ensure_ros_environment()
+
+import rclpy
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rosgraph_msgs.msg import Clock
+
+from . import topology as topo
+from .bag import BagError, BagReader
+from .qos import qos_from_dict
+from .ros_types import message_class
+
+#: Discovery does not report a publisher's depth, so a bag cannot hold it: the player queues
+#: this many, enough that a reliable subscriber on loopback never loses one.
+PUBLISHER_DEPTH = 1000
+SETTLE_S = 0.5  # the graph must be quiet this long before the matching counts are trusted
+
+
+class Player(Node):
+    def __init__(self, reader: BagReader, topics: Sequence[str] | None = None, name: str = "pnmpc_player") -> None:
+        super().__init__(name)
+        self.reader = reader
+        self.topics = list(topics) if topics else sorted(reader.summary.topics)
+        self.publishers_by_topic: dict[str, Any] = {}
+        for t in self.topics:
+            info = reader.summary.topics[t]
+            where = f"bag {reader.path}: topic {t}"
+            qos = qos_from_dict(info.offered_qos[0], where) if info.offered_qos else QoSProfile(depth=10)
+            qos.depth = max(qos.depth, PUBLISHER_DEPTH)
+            self.publishers_by_topic[t] = self.create_publisher(message_class(info.type), t, qos)
+        self.clock_pub = None
+        self.published = dict.fromkeys(self.topics, 0)
+
+    def enable_clock(self) -> None:
+        self.clock_pub = self.create_publisher(Clock, topo.CLOCK_TOPIC.name, topo.CLOCK)
+
+    def unmatched(self) -> dict[str, tuple[int, int]]:
+        """Topics whose graph subscribers are not all matched yet: topic -> (matched, in graph)."""
+        out = {}
+        for t, p in self.publishers_by_topic.items():
+            matched, seen = p.get_subscription_count(), self.count_subscribers(t)
+            if matched < seen:
+                out[t] = (matched, seen)
+        return out
+
+    def wait_for_subscribers(self, timeout_s: float) -> dict[str, tuple[int, int]]:
+        """Wait until the graph is quiet and every subscriber in it has matched; what is still
+        unmatched after ``timeout_s`` (a QoS mismatch, say) is returned."""
+        t_end = time.monotonic() + timeout_s
+        last, since = None, time.monotonic()
+        while True:
+            state = {t: (p.get_subscription_count(), self.count_subscribers(t))
+                     for t, p in self.publishers_by_topic.items()}  # fmt: skip
+            if state != last:
+                last, since = state, time.monotonic()
+            quiet = time.monotonic() - since >= SETTLE_S
+            if quiet and not self.unmatched():
+                return {}
+            if time.monotonic() >= t_end:
+                return self.unmatched()
+            time.sleep(0.02)
+
+    def play(self, *, rate: float = 1.0, start_s: float = 0.0, loop: bool = False, clock_hz: float = 0.0,
+             stop: threading.Event | None = None, on_progress: Any = None) -> int:  # fmt: skip
+        """Publish until the end (or ``stop``); the number of messages published."""
+        stop = stop or threading.Event()
+        summary = self.reader.summary
+        first_ns = summary.start_ns + int(round(start_s * 1e9))
+        total = 0
+        clock_period = 1.0 / clock_hz if clock_hz > 0 else math.inf
+        while not stop.is_set():
+            t0 = time.monotonic()
+            next_clock = t0
+            for msg in self.reader.messages(self.topics, start_ns=first_ns):
+                due = t0 + (msg.log_time_ns - first_ns) * 1e-9 / rate
+                while True:
+                    now = time.monotonic()
+                    if self.clock_pub is not None and now >= next_clock:
+                        bag_ns = first_ns + int((now - t0) * rate * 1e9)
+                        self.clock_pub.publish(Clock(clock=Duration(nanoseconds=bag_ns).to_msg()))
+                        next_clock += clock_period
+                    if now >= due or stop.is_set():
+                        break
+                    time.sleep(min(due - now, next_clock - now if self.clock_pub else 1.0, 0.05))
+                if stop.is_set():
+                    break
+                self.publishers_by_topic[msg.topic].publish(msg.data)
+                self.published[msg.topic] += 1
+                total += 1
+                if on_progress is not None:
+                    on_progress((msg.log_time_ns - first_ns) * 1e-9, total)
+            if not loop:
+                break
+        return total
+
+    def wait_for_acks(self, timeout_s: float) -> bool:
+        ok = True
+        for p in self.publishers_by_topic.values():
+            ok &= p.wait_for_all_acked(Duration(seconds=timeout_s))
+        return ok
+
+
+def _positive(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(x) and x > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text!r}")
+    return x
+
+
+def _non_negative(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not (math.isfinite(x) and x >= 0):
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
+    return x
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="pnmpc replay", description=(__doc__ or "").splitlines()[0])
+    ap.add_argument("bag", metavar="BAG_DIR")
+    ap.add_argument("--rate", type=_positive, default=1.0, help="playback speed factor (default 1)")
+    ap.add_argument("--start", type=_non_negative, default=0.0, help="skip this many seconds of the bag")
+    ap.add_argument("--loop", action="store_true", help="play again from the start, until Ctrl-C")
+    ap.add_argument("--topics", nargs="+", default=None, metavar="TOPIC", help="play only these topics")
+    ap.add_argument("--clock", type=_positive, nargs="?", const=40.0, default=None, metavar="HZ",
+                    help="publish /clock with the bag's time at HZ (default 40 when given)")  # fmt: skip
+    ap.add_argument("--wait", type=_non_negative, default=5.0,
+                    help="seconds to wait for running subscribers to match (default 5)")  # fmt: skip
+    ap.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: the environment's)")
+    ap.add_argument("--localhost-only", action="store_true", help="limit DDS discovery to this machine")
+    ap.add_argument("--quiet", action="store_true")
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = build_parser()
+    args = ap.parse_args(list(sys.argv[1:] if argv is None else argv))
+    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
+        ap.error(f"--domain-id: must be 0..232, got {args.domain_id}")
+    try:
+        reader = BagReader(Path(args.bag))
+        if args.topics:
+            unknown = [t for t in args.topics if t not in reader.summary.topics]
+            if unknown:
+                raise BagError(f"bag {args.bag}: no topic {', '.join(unknown)} "
+                               f"(it has {', '.join(sorted(reader.summary.topics))})")  # fmt: skip
+        if args.start > reader.summary.duration_s:
+            raise BagError(f"--start {args.start:g}: the bag lasts only {reader.summary.duration_s:.3f} s")
+        if args.clock is not None and topo.CLOCK_TOPIC.name in (args.topics or reader.summary.topics):
+            if args.topics is None:
+                print("pnmpc replay: --clock given: the recorded /clock is not played", file=sys.stderr)
+    except BagError as exc:
+        print(f"pnmpc replay: error: {exc}", file=sys.stderr)
+        return 2
+    topics = args.topics or sorted(reader.summary.topics)
+    if args.clock is not None:
+        topics = [t for t in topics if t != topo.CLOCK_TOPIC.name]
+    if args.domain_id is not None:
+        os.environ["ROS_DOMAIN_ID"] = str(args.domain_id)
+    if args.localhost_only:
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    rclpy.init(args=[sys.argv[0]], signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    stop = threading.Event()
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    status = 0
+    try:
+        try:
+            player = Player(reader, topics)
+        except BagError as exc:
+            print(f"pnmpc replay: error: {exc}", file=sys.stderr)
+            return 2
+        if args.clock is not None:
+            player.enable_clock()
+        left = player.wait_for_subscribers(args.wait)
+        for t, (matched, seen) in left.items():
+            print(f"pnmpc replay: {t}: {seen - matched} of {seen} subscribers did not match in {args.wait:g} s "
+                  "(incompatible QoS?); playing anyway", file=sys.stderr)  # fmt: skip
+        duration = reader.summary.duration_s - args.start
+        last = [0.0]
+
+        def progress(t: float, n: int) -> None:
+            now = time.monotonic()
+            if not args.quiet and now - last[0] >= 1.0:
+                last[0] = now
+                print(f"pnmpc replay: {t:7.2f} / {duration:.2f} s, {n} messages", flush=True)
+
+        try:
+            total = player.play(rate=args.rate, start_s=args.start, loop=args.loop, clock_hz=args.clock or 0.0,
+                                stop=stop, on_progress=progress)  # fmt: skip
+        except BagError as exc:
+            print(f"pnmpc replay: error: {exc}", file=sys.stderr)
+            total, status = 0, 2
+        if not stop.is_set() and not player.wait_for_acks(5.0):
+            print("pnmpc replay: some reliable messages were not acknowledged within 5 s", file=sys.stderr)
+        if status == 0:
+            print(f"pnmpc replay: published {total} messages on {len(topics)} topics", flush=True)
+        player.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())

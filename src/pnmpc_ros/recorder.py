@@ -1,0 +1,234 @@
+"""``pnmpc record BAG_DIR``: record a running suite (or any ROS 2 graph) to a rosbag2 MCAP bag.
+
+Like ``ros2 bag record -s mcap``: it subscribes on the serialized level (bytes in, bytes
+out, nothing decoded), to every topic it discovers or to the ones named, with the QoS the
+publishers offer (reliable only if every publisher is; transient local likewise). The log
+time is the receive time, the publish time is the sender's source timestamp. Callbacks
+only queue; a writer thread adds to the bag, cuts a chunk when it is full or a second old,
+and flushes it to disk with ``metadata.yaml``, so a SIGKILL costs at most that chunk.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+import time
+from collections import deque
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from . import ensure_ros_environment
+
+ensure_ros_environment()
+
+import rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+
+from .bag import COMPRESSIONS, BagError, BagWriter
+from .qos import qos_from_endpoints, qos_to_dict
+from .ros_types import message_class
+
+#: Infrastructure topics left out of "everything" (name them to record them).
+EXCLUDED_BY_DEFAULT = ("/rosout", "/parameter_events")
+DISCOVERY_PERIOD_S = 0.1
+#: The reader queue: deep enough that a loaded writer thread never makes DDS drop a sample.
+READER_DEPTH = 1000
+
+
+class Recorder(Node):
+    """Subscribes (serialized) to the topics and hands every message to a :class:`BagWriter`."""
+
+    def __init__(self, writer: BagWriter, topics: Sequence[str] | None = None, *, flush_period_s: float = 1.0,
+                 name: str = "pnmpc_recorder") -> None:  # fmt: skip
+        super().__init__(name)
+        self.writer = writer
+        self.wanted = list(topics) if topics else None
+        self.flush_period_s = flush_period_s
+        self.queue: deque[tuple[str, bytes, int, int, int]] = deque()
+        self.subscribed: dict[str, str] = {}  # topic -> type
+        self._pending_topics: dict[str, tuple[str, list[dict[str, Any]]]] = {}
+        self.received = 0
+        self._stop = threading.Event()
+        self._error: BaseException | None = None
+        self._thread = threading.Thread(target=self._write_loop, name="bag-writer", daemon=True)
+        self._thread.start()
+        self._discover()
+        self.create_timer(DISCOVERY_PERIOD_S, self._discover)
+
+    # ---- discovery: subscribe to what appears --------------------------------------------
+
+    def _discover(self) -> None:
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self.subscribed:
+                continue
+            if self.wanted is None:
+                if topic in EXCLUDED_BY_DEFAULT:
+                    continue
+            elif topic not in self.wanted:
+                continue
+            pubs = self.get_publishers_info_by_topic(topic)
+            if not pubs:
+                continue  # only subscribers so far: nothing to record, and no QoS offered yet
+            type_name = types[0]
+            if len(types) > 1:
+                self.get_logger().warning(f"{topic}: published with several types {types}; recording {type_name}")
+            try:
+                msg_type = message_class(type_name)
+            except BagError as exc:
+                self.get_logger().error(f"{topic}: not recorded: {exc}")
+                self.subscribed[topic] = type_name
+                continue
+            offered = [qos_to_dict(p.qos_profile) for p in pubs if p.topic_type == type_name]
+            qos = qos_from_endpoints([p.qos_profile for p in pubs], depth=READER_DEPTH)
+            self.writer_add_topic(topic, type_name, offered)
+            self.create_subscription(msg_type, topic, self._on_message(topic), qos, raw=True)
+            self.subscribed[topic] = type_name
+
+    def writer_add_topic(self, topic: str, type_name: str, offered: list[dict[str, Any]]) -> None:
+        # Channels are registered from the executor thread while the writer thread adds
+        # messages: the queue carries the registration, so only one thread touches the bag.
+        self._pending_topics[topic] = (type_name, offered)
+        self.queue.append(("", topic.encode(), 0, 0, 0))
+
+    def _on_message(self, topic: str):
+        append = self.queue.append
+
+        def on_message(data: bytes, info: dict[str, Any]) -> None:
+            append((topic, data, info["received_timestamp"], info["source_timestamp"],
+                    info.get("publication_sequence_number") or 0))  # fmt: skip
+
+        return on_message
+
+    @property
+    def missing(self) -> list[str]:
+        """Topics named on the command line and not yet subscribed (no publisher seen)."""
+        return [t for t in (self.wanted or []) if t not in self.subscribed]
+
+    # ---- the writer thread ---------------------------------------------------------------
+
+    def _write_loop(self) -> None:
+        writer, queue = self.writer, self.queue
+        last_flush = time.monotonic()
+        try:
+            while True:
+                stopping = self._stop.is_set()
+                while queue:
+                    topic, data, log_ns, pub_ns, seq = queue.popleft()
+                    if not topic:  # a new channel
+                        name = data.decode()
+                        type_name, offered = self._pending_topics.pop(name)
+                        writer.add_topic(name, type_name, offered)
+                        continue
+                    writer.add_message(topic, data, log_ns, pub_ns, seq)
+                    self.received += 1
+                if time.monotonic() - last_flush >= self.flush_period_s:
+                    writer.flush()
+                    last_flush = time.monotonic()
+                if stopping:
+                    return
+                time.sleep(0.005)
+        except BaseException as exc:  # a full disk, say: reported by stop()
+            self._error = exc
+
+    def stop(self) -> dict[str, int]:
+        """Write what is queued, then the summary; the counts per topic."""
+        self._stop.set()
+        self._thread.join()
+        if self._error is not None:
+            raise BagError(f"bag {self.writer.path}: writing failed: {self._error}") from self._error
+        self.writer.close()
+        return self.writer.counts
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="pnmpc record", description=(__doc__ or "").splitlines()[0])
+    ap.add_argument("bag", metavar="BAG_DIR", help="bag folder to create (must not exist)")
+    ap.add_argument("--topics", nargs="+", default=None, metavar="TOPIC",
+                    help="record only these (default: every topic but /rosout and /parameter_events)")  # fmt: skip
+    ap.add_argument("--duration", type=float, default=0.0, help="stop after this many wall seconds (0: Ctrl-C)")
+    ap.add_argument("--compression", choices=sorted(COMPRESSIONS), default="zstd", help="chunk compression")
+    ap.add_argument("--chunk-size", type=int, default=1 << 20, help="bytes per chunk (default 1 MiB)")
+    ap.add_argument("--flush-period", type=float, default=1.0,
+                    help="cut and flush a chunk at least this often, in s (default 1): a SIGKILL loses at most this")  # fmt: skip
+    ap.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: the environment's)")
+    ap.add_argument("--localhost-only", action="store_true", help="limit DDS discovery to this machine")
+    ap.add_argument("--quiet", action="store_true")
+    return ap
+
+
+def _check_args(ap: argparse.ArgumentParser, args: argparse.Namespace) -> None:
+    if not (args.duration >= 0 and args.duration < float("inf")):
+        ap.error(f"--duration: must be a finite number >= 0, got {args.duration}")
+    if args.chunk_size < 1024:
+        ap.error(f"--chunk-size: must be >= 1024 bytes, got {args.chunk_size}")
+    if not (0 < args.flush_period < float("inf")):
+        ap.error(f"--flush-period: must be a positive number, got {args.flush_period}")
+    for t in args.topics or []:
+        if not t.startswith("/"):
+            ap.error(f"--topics: {t!r} is not an absolute topic name (it must start with /)")
+    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
+        ap.error(f"--domain-id: must be 0..232, got {args.domain_id}")
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    import os
+
+    ap = build_parser()
+    args = ap.parse_args(list(sys.argv[1:] if argv is None else argv))
+    _check_args(ap, args)
+    if args.domain_id is not None:
+        os.environ["ROS_DOMAIN_ID"] = str(args.domain_id)
+    if args.localhost_only:
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    try:
+        writer = BagWriter(Path(args.bag), compression=args.compression, chunk_size=args.chunk_size)
+    except BagError as exc:
+        print(f"pnmpc record: error: {exc}", file=sys.stderr)
+        return 2
+    rclpy.init(args=[sys.argv[0]], signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
+    stop = threading.Event()
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    rec = Recorder(writer, args.topics, flush_period_s=args.flush_period)
+    executor = SingleThreadedExecutor()
+    executor.add_node(rec)
+    announced = False
+    t0 = time.monotonic()
+    status = 0
+    try:
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.05)
+            if not announced and not rec.missing and (rec.subscribed or args.topics is None):
+                if args.topics is not None or time.monotonic() - t0 > 0.5:
+                    # The start script waits for this line before it starts the loop.
+                    print(f"pnmpc record: recording {len(rec.subscribed)} topics to {args.bag}", flush=True)
+                    announced = True
+            if args.duration and time.monotonic() - t0 >= args.duration:
+                break
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        try:
+            counts = rec.stop()
+        except BagError as exc:
+            print(f"pnmpc record: error: {exc}", file=sys.stderr)
+            counts, status = {}, 1
+        if rec.missing:
+            print(f"pnmpc record: never saw a publisher of {', '.join(rec.missing)}", file=sys.stderr)
+        rec.destroy_node()
+        rclpy.try_shutdown()
+    if counts and not args.quiet:
+        width = max(len(t) for t in counts)
+        for topic, n in sorted(counts.items()):
+            print(f"  {topic:<{width}}  {n:8d}")
+    if status == 0:
+        print(f"pnmpc record: {sum(counts.values())} messages on {len(counts)} topics in {args.bag}", flush=True)
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())
