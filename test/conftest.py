@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import time
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +16,27 @@ from pnmpc_core.description import default_config_dir
 from pnmpc_core.model import RobotModel
 
 CONFIG = default_config_dir()
+
+
+def ros_env(domain: int) -> dict[str, str]:
+    """The environment for a DDS test process: its own domain, discovery on this machine only."""
+    env = dict(os.environ)
+    env["ROS_DOMAIN_ID"] = str(domain)
+    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    return env
+
+
+def wait_line(proc: subprocess.Popen[str], text: str, timeout: float) -> None:
+    """Read ``proc``'s stdout until a line holds ``text``; fail with its stderr if it never does."""
+    t0 = time.monotonic()
+    assert proc.stdout is not None
+    while time.monotonic() - t0 < timeout:
+        line = proc.stdout.readline()
+        if text in line:
+            return
+        if proc.poll() is not None:
+            break
+    raise AssertionError(f"never printed {text!r}; stderr: {proc.stderr.read() if proc.stderr else ''}")
 
 
 @pytest.fixture(scope="session")

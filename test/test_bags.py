@@ -20,19 +20,16 @@ import yaml
 from mcap.reader import make_reader
 
 import pnmpc_ros  # noqa: F401  (the ROS environment, before rclpy)
+from conftest import ros_env, wait_line
 from pnmpc_ros import topology as topo
 from pnmpc_ros.bag import BagError, BagReader, BagWriter
 
 PNMPC = shutil.which("pnmpc") or str(Path(sys.executable).with_name("pnmpc"))
 HELPERS = Path(__file__).parent / "helpers"
-DOMAIN = 150 + os.getpid() % 50
+DOMAIN = 160 + os.getpid() % 30  # and up to DOMAIN + 4: ROS domains end at 232
 
 
-def _env(domain: int) -> dict[str, str]:
-    env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(domain)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    return env
+_env = ros_env
 
 
 def _pnmpc(domain: int, *args: str) -> subprocess.Popen[str]:
@@ -40,16 +37,7 @@ def _pnmpc(domain: int, *args: str) -> subprocess.Popen[str]:
                             text=True, stdin=subprocess.DEVNULL)  # fmt: skip
 
 
-def _wait_line(proc: subprocess.Popen[str], text: str, timeout: float) -> None:
-    t0 = time.monotonic()
-    assert proc.stdout is not None
-    while time.monotonic() - t0 < timeout:
-        line = proc.stdout.readline()
-        if text in line:
-            return
-        if proc.poll() is not None:
-            break
-    raise AssertionError(f"never printed {text!r}; stderr: {proc.stderr.read() if proc.stderr else ''}")
+_wait_line = wait_line
 
 
 def _interrupt(proc: subprocess.Popen[str], timeout: float = 30) -> tuple[int, str, str]:
@@ -193,14 +181,16 @@ def test_plot_from_the_bag_gives_the_same_run_as_the_start_script(recorded_run, 
 
 
 def test_replaying_and_re_recording_gives_the_same_bytes(recorded_run, tmp_path) -> None:
-    domain = DOMAIN + 50
+    domain = DOMAIN + 1
     src = recorded_run["bag"]
     topics = sorted(BagReader(src).summary.topics)
     again = tmp_path / "again"
     rec = _pnmpc(domain, "record", str(again), "--topics", *topics)
     player = None
     try:
-        time.sleep(0.5)
+        # The recorder subscribes once it sees a publisher; the player waits for the graph to
+        # be quiet and every subscriber in it matched before it plays.
+        _wait_line(rec, "waiting for publishers", 60)
         player = _pnmpc(domain, "replay", str(src), "--rate", "2")
         _wait_line(rec, "recording", 60)
         out, err = player.communicate(timeout=120)
@@ -231,7 +221,7 @@ def test_replaying_sensors_into_a_fresh_controller_reproduces_its_commands(recor
 
     from pnmpc_core.description import default_config_dir
 
-    domain = DOMAIN + 51
+    domain = DOMAIN + 2
     ctl = subprocess.Popen([sys.executable, "-m", "pnmpc_ros.node", topo.CONTROLLER, "--ros-args", "--params-file",
                             str(default_config_dir() / "suite.yaml"), "-p", f"{topo.CONTROLLER}:mode:=lockstep"],
                            env=_env(domain), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
@@ -271,7 +261,7 @@ def test_replaying_sensors_into_a_fresh_controller_reproduces_its_commands(recor
 
 
 def test_a_recorder_killed_with_sigkill_leaves_a_bag_that_reads(tmp_path) -> None:
-    domain = DOMAIN + 52
+    domain = DOMAIN + 3
     bag = tmp_path / "killed"
     pub = subprocess.Popen([sys.executable, str(HELPERS / "counter_pub.py"), "500", "30"], env=_env(domain),
                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
@@ -323,7 +313,7 @@ def _small_bag(path: Path) -> Path:
 
 
 def _run(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([PNMPC, *args], capture_output=True, text=True, env=_env(DOMAIN + 53), timeout=60)
+    return subprocess.run([PNMPC, *args], capture_output=True, text=True, env=_env(DOMAIN + 4), timeout=60)
 
 
 def test_record_refuses_to_overwrite_a_bag_or_to_write_where_it_cannot(tmp_path) -> None:

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import CONFIG, ros_env, wait_line
 
-from conftest import CONFIG
 from plant_sim.plant import load_plant_settings
 from pnmpc_core.controller import load_controller_settings
 from pnmpc_core.model import RobotModel
@@ -26,11 +26,7 @@ PROBE = Path(__file__).parent / "helpers" / "ros_probe.py"
 DOMAIN = 100 + os.getpid() % 100
 
 
-def _env(domain: int) -> dict[str, str]:
-    env = dict(os.environ)
-    env["ROS_DOMAIN_ID"] = str(domain)
-    env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
-    return env
+_env = ros_env
 
 
 def _start(domain: int, *args: str) -> subprocess.Popen[str]:
@@ -58,16 +54,7 @@ def _node_processes(domain: int) -> list[str]:
     return left
 
 
-def _wait_line(proc: subprocess.Popen[str], text: str, timeout: float) -> None:
-    t0 = time.monotonic()
-    assert proc.stdout is not None
-    while time.monotonic() - t0 < timeout:
-        line = proc.stdout.readline()
-        if text in line:
-            return
-        if proc.poll() is not None:
-            break
-    raise AssertionError(f"never printed {text!r}; stderr: {proc.stderr.read() if proc.stderr else ''}")
+_wait_line = wait_line
 
 
 @pytest.fixture(scope="module")

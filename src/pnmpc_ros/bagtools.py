@@ -24,8 +24,8 @@ def _human_bytes(n: int) -> str:
 
 
 def info_text(summary: BagSummary, path: Path) -> str:
-    start = dt.datetime.fromtimestamp(summary.start_ns * 1e-9, tz=dt.timezone.utc)
-    end = dt.datetime.fromtimestamp(summary.end_ns * 1e-9, tz=dt.timezone.utc)
+    start = dt.datetime.fromtimestamp(summary.start_ns * 1e-9, tz=dt.UTC)
+    end = dt.datetime.fromtimestamp(summary.end_ns * 1e-9, tz=dt.UTC)
     lines = [
         f"Bag:          {path}",
         f"File:         {summary.file.name} ({_human_bytes(summary.size_bytes)}, {summary.chunks} chunks, "

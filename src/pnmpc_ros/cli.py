@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -23,6 +22,7 @@ from pnmpc_core.description import default_config_dir
 from pnmpc_core.errors import PnmpcError
 from pnmpc_core.model import RobotModel
 
+from .argtypes import non_negative_float, positive_float, positive_int, seed
 from .bagtools import add_parsers
 from .errors import SuiteError
 from .figures import comparison_figure
@@ -30,27 +30,10 @@ from .offline import CONTROLLERS, run_scenario
 from .outputs import prepare_out, write_run
 from .progress import ProgressBar
 
-
-def _number(kind: type, minimum: float, *, strict: bool, message: str):
-    """An argparse type: a finite int or float, >= (or > when strict) minimum."""
-    noun = "an integer" if kind is int else "a number"
-
-    def parse(text: str) -> float | int:
-        try:
-            x = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"not {noun}: {text!r}") from None
-        if not math.isfinite(x) or x < minimum or (strict and x == minimum):
-            raise argparse.ArgumentTypeError(f"{message}, got {text!r}")
-        return x
-
-    return parse
-
-
-_positive_float = _number(float, 0.0, strict=True, message="must be a positive finite number")
-_non_negative_float = _number(float, 0.0, strict=False, message="must be a finite number >= 0")
-_positive_int = _number(int, 1, strict=False, message="must be >= 1")
-_seed = _number(int, 0, strict=False, message="must be >= 0")
+_positive_float = positive_float
+_non_negative_float = non_negative_float
+_positive_int = positive_int
+_seed = seed
 
 
 def _settings(args: argparse.Namespace) -> tuple[RobotModel, PlantSettings, ControllerSettings]:

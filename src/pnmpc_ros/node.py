@@ -6,14 +6,19 @@ parameter or config, named in the message).
 
 from __future__ import annotations
 
+import os
+import signal
 import sys
+import threading
 
 from . import ensure_ros_environment
 
 ensure_ros_environment()
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.signals import SignalHandlerOptions
 
 from plant_sim.errors import PlantError
 from pnmpc_core.errors import PnmpcError
@@ -27,7 +32,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"usage: python -m pnmpc_ros.node {{{','.join(NODE_CLASSES)}}} [--ros-args ...]", file=sys.stderr)
         return 2
     name, ros_args = argv[0], argv[1:]
-    rclpy.init(args=[sys.argv[0], *ros_args])
+    # Our own SIGINT/SIGTERM handling: the events executor is not woken by rclpy's, and a node
+    # must leave within a fraction of a second when the start script stops the suite.
+    rclpy.init(args=[sys.argv[0], *ros_args], signal_handler_options=SignalHandlerOptions.NO)
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
     node = None
     try:
         try:
@@ -35,9 +45,13 @@ def main(argv: list[str] | None = None) -> int:
         except (PnmpcError, PlantError, ValueError) as exc:
             print(f"{name}: refusing to start: {exc}", file=sys.stderr)
             return 2
-        executor = SingleThreadedExecutor()
+        # The events executor dispatches a ready message in ~20 us; the single-threaded one
+        # rebuilds its wait set for every callback (~100-300 us with a suite node's entities).
+        # spin_once in a loop: its spin() did not fire steady timers here.
+        executor = EventsExecutor()
         executor.add_node(node)
-        executor.spin()
+        while rclpy.ok() and not stop.is_set():
+            executor.spin_once(timeout_sec=0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:
@@ -52,4 +66,10 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    code = main()
+    # Everything is released (node destroyed, rclpy shut down): skip the interpreter's teardown
+    # of numpy, Pinocchio and MuJoCo, which takes a quarter of a second per node on two cores and
+    # would push the start script past its one second to stop the suite after a death.
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)

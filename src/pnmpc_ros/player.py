@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import signal
 import sys
 import threading
@@ -31,6 +30,12 @@ from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 
 from . import topology as topo
+from .argtypes import (
+    add_dds_options,
+    apply_dds_options,
+    non_negative_float,
+    positive_float,
+)
 from .bag import BagError, BagReader
 from .qos import qos_from_dict
 from .ros_types import message_class
@@ -38,7 +43,7 @@ from .ros_types import message_class
 #: Discovery does not report a publisher's depth, so a bag cannot hold it: the player queues
 #: this many, enough that a reliable subscriber on loopback never loses one.
 PUBLISHER_DEPTH = 1000
-SETTLE_S = 0.5  # the graph must be quiet this long before the matching counts are trusted
+SETTLE_S = 1.0  # the graph must be quiet this long before the matching counts are trusted
 
 
 class Player(Node):
@@ -125,39 +130,18 @@ class Player(Node):
         return ok
 
 
-def _positive(text: str) -> float:
-    try:
-        x = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (math.isfinite(x) and x > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text!r}")
-    return x
-
-
-def _non_negative(text: str) -> float:
-    try:
-        x = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not (math.isfinite(x) and x >= 0):
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text!r}")
-    return x
-
-
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="pnmpc replay", description=(__doc__ or "").splitlines()[0])
     ap.add_argument("bag", metavar="BAG_DIR")
-    ap.add_argument("--rate", type=_positive, default=1.0, help="playback speed factor (default 1)")
-    ap.add_argument("--start", type=_non_negative, default=0.0, help="skip this many seconds of the bag")
+    ap.add_argument("--rate", type=positive_float, default=1.0, help="playback speed factor (default 1)")
+    ap.add_argument("--start", type=non_negative_float, default=0.0, help="skip this many seconds of the bag")
     ap.add_argument("--loop", action="store_true", help="play again from the start, until Ctrl-C")
     ap.add_argument("--topics", nargs="+", default=None, metavar="TOPIC", help="play only these topics")
-    ap.add_argument("--clock", type=_positive, nargs="?", const=40.0, default=None, metavar="HZ",
+    ap.add_argument("--clock", type=positive_float, nargs="?", const=40.0, default=None, metavar="HZ",
                     help="publish /clock with the bag's time at HZ (default 40 when given)")  # fmt: skip
-    ap.add_argument("--wait", type=_non_negative, default=5.0,
+    ap.add_argument("--wait", type=non_negative_float, default=5.0,
                     help="seconds to wait for running subscribers to match (default 5)")  # fmt: skip
-    ap.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: the environment's)")
-    ap.add_argument("--localhost-only", action="store_true", help="limit DDS discovery to this machine")
+    add_dds_options(ap)
     ap.add_argument("--quiet", action="store_true")
     return ap
 
@@ -165,8 +149,6 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     ap = build_parser()
     args = ap.parse_args(list(sys.argv[1:] if argv is None else argv))
-    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
-        ap.error(f"--domain-id: must be 0..232, got {args.domain_id}")
     try:
         reader = BagReader(Path(args.bag))
         if args.topics:
@@ -185,10 +167,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     topics = args.topics or sorted(reader.summary.topics)
     if args.clock is not None:
         topics = [t for t in topics if t != topo.CLOCK_TOPIC.name]
-    if args.domain_id is not None:
-        os.environ["ROS_DOMAIN_ID"] = str(args.domain_id)
-    if args.localhost_only:
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    apply_dds_options(args)
     rclpy.init(args=[sys.argv[0]], signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     stop = threading.Event()
     signal.signal(signal.SIGINT, lambda *_: stop.set())

@@ -28,6 +28,12 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
+from .argtypes import (
+    add_dds_options,
+    apply_dds_options,
+    non_negative_float,
+    positive_float,
+)
 from .bag import COMPRESSIONS, BagError, BagWriter
 from .qos import qos_from_endpoints, qos_to_dict
 from .ros_types import message_class
@@ -149,41 +155,29 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("bag", metavar="BAG_DIR", help="bag folder to create (must not exist)")
     ap.add_argument("--topics", nargs="+", default=None, metavar="TOPIC",
                     help="record only these (default: every topic but /rosout and /parameter_events)")  # fmt: skip
-    ap.add_argument("--duration", type=float, default=0.0, help="stop after this many wall seconds (0: Ctrl-C)")
+    ap.add_argument("--duration", type=non_negative_float, default=0.0, help="stop after this many wall seconds (0: Ctrl-C)")
     ap.add_argument("--compression", choices=sorted(COMPRESSIONS), default="zstd", help="chunk compression")
     ap.add_argument("--chunk-size", type=int, default=1 << 20, help="bytes per chunk (default 1 MiB)")
-    ap.add_argument("--flush-period", type=float, default=1.0,
+    ap.add_argument("--flush-period", type=positive_float, default=1.0,
                     help="cut and flush a chunk at least this often, in s (default 1): a SIGKILL loses at most this")  # fmt: skip
-    ap.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: the environment's)")
-    ap.add_argument("--localhost-only", action="store_true", help="limit DDS discovery to this machine")
+    add_dds_options(ap)
     ap.add_argument("--quiet", action="store_true")
     return ap
 
 
 def _check_args(ap: argparse.ArgumentParser, args: argparse.Namespace) -> None:
-    if not (args.duration >= 0 and args.duration < float("inf")):
-        ap.error(f"--duration: must be a finite number >= 0, got {args.duration}")
     if args.chunk_size < 1024:
         ap.error(f"--chunk-size: must be >= 1024 bytes, got {args.chunk_size}")
-    if not (0 < args.flush_period < float("inf")):
-        ap.error(f"--flush-period: must be a positive number, got {args.flush_period}")
     for t in args.topics or []:
         if not t.startswith("/"):
             ap.error(f"--topics: {t!r} is not an absolute topic name (it must start with /)")
-    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
-        ap.error(f"--domain-id: must be 0..232, got {args.domain_id}")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    import os
-
     ap = build_parser()
     args = ap.parse_args(list(sys.argv[1:] if argv is None else argv))
     _check_args(ap, args)
-    if args.domain_id is not None:
-        os.environ["ROS_DOMAIN_ID"] = str(args.domain_id)
-    if args.localhost_only:
-        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    apply_dds_options(args)
     try:
         writer = BagWriter(Path(args.bag), compression=args.compression, chunk_size=args.chunk_size)
     except BagError as exc:
@@ -194,9 +188,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     rec = Recorder(writer, args.topics, flush_period_s=args.flush_period)
+    # Not the events executor: it never delivered to the subscriptions made after add_node
+    # (this one subscribes as topics appear).
     executor = SingleThreadedExecutor()
     executor.add_node(rec)
     announced = False
+    if args.topics and rec.missing:
+        print(f"pnmpc record: up, waiting for publishers of {', '.join(rec.missing)}", flush=True)
     t0 = time.monotonic()
     status = 0
     try:

@@ -6,11 +6,12 @@ import json
 import sys
 import time
 
-import pnmpc_ros  # noqa: F401
 import rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
+
+import pnmpc_ros  # noqa: F401
 
 
 def main() -> None:
@@ -21,7 +22,7 @@ def main() -> None:
     if not client.wait_for_services(timeout_sec=30.0):
         raise SystemExit("parameter services not found")
 
-    def run(fut):  # noqa: ANN001, ANN202
+    def run(fut):
         rclpy.spin_until_future_complete(node, fut, timeout_sec=10.0)
         return fut.result()
 

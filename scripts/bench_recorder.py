@@ -1,0 +1,146 @@
+#!/usr/bin/env python3
+"""The recorder: throughput, and message loss while recording the suite.
+
+Usage: python scripts/bench_recorder.py [--seconds 5] [--domain-id 60]
+
+1. The bag writer alone (no DDS): JointState-sized messages, zstd and lz4 chunks.
+2. ``pnmpc record`` over DDS: one publisher process at a fixed rate; loss is the gap between
+   the publisher's own count and the bag's, throughput what the bag holds per second.
+3. ``pnmpc start --mode realtime --record``: the whole suite at 500 Hz; every node reports
+   how many messages it published per topic, and the loss is what the bag lacks of that.
+Every DDS run has its own ROS_DOMAIN_ID, discovery limited to localhost.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import pnmpc_ros  # noqa: F401  (the ROS environment)
+from pnmpc_ros import topology as topo
+from pnmpc_ros.bag import BagReader, BagWriter
+
+PUBLISHER = """
+import sys, time, pnmpc_ros, rclpy
+from sensor_msgs.msg import JointState
+rate, seconds = float(sys.argv[1]), float(sys.argv[2])
+rclpy.init(); node = rclpy.create_node('bench_pub')
+pub = node.create_publisher(JointState, '/bench', 1000)
+while pub.get_subscription_count() < 1:
+    rclpy.spin_once(node, timeout_sec=0.02)
+time.sleep(0.5)
+msg = JointState(name=[f'joint_{i}' for i in range(14)], position=[0.0] * 14, velocity=[0.0] * 14, effort=[0.0] * 14)
+t0 = time.monotonic(); k = 0
+while time.monotonic() - t0 < seconds:
+    msg.position[0] = float(k)
+    pub.publish(msg); k += 1
+    delay = t0 + k / rate - time.monotonic()
+    if delay > 0:
+        time.sleep(delay)
+pub.wait_for_all_acked(rclpy.duration.Duration(seconds=5))
+print(k, time.monotonic() - t0, flush=True)
+"""
+
+
+def env(domain: int) -> dict[str, str]:
+    return dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+
+
+def writer_throughput(tmp: Path, n: int = 100_000) -> None:
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    data = serialize_message(JointState(name=[f"joint_{i}" for i in range(14)], position=[0.1] * 14,
+                                        velocity=[0.2] * 14, effort=[0.3] * 14))  # fmt: skip
+    print("| writer | messages | bytes each | messages/s | MB/s (payload) | bag size / payload |")
+    print("|---|---|---|---|---|---|")
+    for comp in ("zstd", "lz4", "none"):
+        w = BagWriter(tmp / f"writer_{comp}", compression=comp)
+        w.add_topic("/joint_states", "sensor_msgs/msg/JointState")
+        t0 = time.perf_counter()
+        for k in range(n):
+            w.add_message("/joint_states", data, k * 1000, k * 1000)
+        w.close()
+        dt = time.perf_counter() - t0
+        size = w.bytes_written
+        print(f"| {comp} | {n} | {len(data)} | {n / dt:,.0f} | {n * len(data) / dt / 1e6:.1f} | {size / (n * len(data)):.3f} |",
+              flush=True)  # fmt: skip
+
+
+def dds_throughput(tmp: Path, domain: int, seconds: float) -> None:
+    print("\n| `pnmpc record` over DDS | published | in the bag | lost | messages/s | MB/s |")
+    print("|---|---|---|---|---|---|")
+    for i, rate in enumerate((500, 2000, 5000, 10000, 20000)):
+        bag = tmp / f"dds_{rate}"
+        d = domain + i
+        rec = subprocess.Popen([sys.executable, "-m", "pnmpc_ros.recorder", str(bag), "--topics", "/bench", "--quiet"],
+                               env=env(d), stdout=subprocess.PIPE, text=True)  # fmt: skip
+        pub = subprocess.run([sys.executable, "-c", PUBLISHER, str(rate), str(seconds)], env=env(d),
+                             capture_output=True, text=True, timeout=seconds + 60)  # fmt: skip
+        time.sleep(0.5)
+        rec.send_signal(signal.SIGINT)
+        rec.communicate(timeout=60)
+        sent, took = pub.stdout.split()
+        s = BagReader(bag).summary
+        got = s.topics["/bench"].count if "/bench" in s.topics else 0
+        size = sum(len(m.data) for m in BagReader(bag).messages())
+        span = max(s.duration_s, 1e-9)
+        print(f"| {rate} Hz | {sent} | {got} | {int(sent) - got} | {got / span:,.0f} | {size / span / 1e6:.2f} |",
+              flush=True)  # fmt: skip
+
+
+def suite_loss(tmp: Path, domain: int, seconds: float) -> None:
+    from rclpy.serialization import deserialize_message
+
+    from pnmpc_ros.ros_types import message_class
+
+    bag = tmp / "suite_realtime"
+    subprocess.run([sys.executable, "-m", "pnmpc_ros.start", "--mode", "realtime", "--duration", str(seconds),
+                    "--domain-id", str(domain), "--localhost-only", "--quiet", "--record", str(bag)],
+                   capture_output=True, text=True, timeout=seconds * 10 + 120)  # fmt: skip
+    reader = BagReader(bag)
+    pub_times: dict[str, list[int]] = defaultdict(list)
+    last: dict[str, tuple[int, dict[str, int]]] = {}
+    status_type = message_class(topo.NODE_STATUS.type)
+    for m in reader.messages():
+        pub_times[m.topic].append(m.publish_time_ns)
+        if m.topic == topo.NODE_STATUS.name:
+            st = deserialize_message(m.data, status_type).status[0]
+            last[st.name] = (m.publish_time_ns, {kv.key.removeprefix("published "): int(kv.value) for kv in st.values})
+    print(f"\n| suite, realtime 500 Hz, {seconds:g} s sim, recorded | published (node reports) | in the bag | lost |")
+    print("|---|---|---|---|")
+    total_pub = total_bag = 0
+    for node in sorted(last):
+        t_report, counts = last[node]
+        for topic, n in counts.items():
+            if topic == topo.PLANT_DIAGNOSTICS.name:
+                continue  # reported from start-up, before the recorder subscribed
+            got = sum(1 for t in pub_times[topic] if t < t_report)
+            total_pub += n
+            total_bag += got
+            print(f"| {topic} ({node}) | {n} | {got} | {n - got} |")
+    print(f"| **all** | {total_pub} | {total_bag} | {total_pub - total_bag} |", flush=True)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
+    ap.add_argument("--seconds", type=float, default=5.0)
+    ap.add_argument("--domain-id", type=int, default=60)
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as d:
+        tmp = Path(d)
+        writer_throughput(tmp)
+        dds_throughput(tmp, args.domain_id, args.seconds)
+        suite_loss(tmp, args.domain_id + 10, args.seconds)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

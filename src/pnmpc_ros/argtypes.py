@@ -1,0 +1,51 @@
+"""Command-line value types and the DDS options shared by the ``pnmpc`` commands: a bad value
+is refused by argparse with a message that names the option (no traceback)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+from collections.abc import Callable
+
+
+def number(kind: type, minimum: float, *, strict: bool, message: str) -> Callable[[str], float | int]:
+    """An argparse type: a finite int or float, >= (or > when strict) minimum."""
+    noun = "an integer" if kind is int else "a number"
+
+    def parse(text: str) -> float | int:
+        try:
+            x = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not {noun}: {text!r}") from None
+        if not math.isfinite(x) or x < minimum or (strict and x == minimum):
+            raise argparse.ArgumentTypeError(f"{message}, got {text!r}")
+        return x
+
+    return parse
+
+
+positive_float = number(float, 0.0, strict=True, message="must be a positive finite number")
+non_negative_float = number(float, 0.0, strict=False, message="must be a finite number >= 0")
+positive_int = number(int, 1, strict=False, message="must be >= 1")
+seed = number(int, 0, strict=False, message="must be >= 0")
+
+
+def domain_id(text: str) -> int:
+    x = number(int, 0, strict=False, message="must be 0..232")(text)
+    if x > 232:
+        raise argparse.ArgumentTypeError(f"must be 0..232, got {text!r}")
+    return int(x)
+
+
+def add_dds_options(ap: argparse.ArgumentParser) -> None:
+    ap.add_argument("--domain-id", type=domain_id, default=None, help="ROS_DOMAIN_ID (default: the environment's)")
+    ap.add_argument("--localhost-only", action="store_true", help="limit DDS discovery to this machine")
+
+
+def apply_dds_options(args: argparse.Namespace) -> None:
+    """Before rclpy.init: the domain and discovery range the options ask for."""
+    if args.domain_id is not None:
+        os.environ["ROS_DOMAIN_ID"] = str(args.domain_id)
+    if args.localhost_only:
+        os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
