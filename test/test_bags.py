@@ -305,9 +305,11 @@ def _joint_position(data: bytes) -> float:
 def _small_bag(path: Path) -> Path:
     w = BagWriter(path)
     w.add_topic("/chatter", "std_msgs/msg/String")
+    from rclpy.serialization import serialize_message
+    from std_msgs.msg import String
+
     for k in range(50):
-        text = f"hello {k}".encode() + b"\0"
-        w.add_message("/chatter", b"\0\1\0\0" + len(text).to_bytes(4, "little") + text, 10**9 + k * 10**7, 10**9 + k * 10**7)
+        w.add_message("/chatter", serialize_message(String(data=f"hello {k}")), 10**9 + k * 10**7, 10**9 + k * 10**7)
     w.close()
     return path
 
@@ -399,3 +401,36 @@ def test_the_bag_writer_refuses_an_unknown_compression(tmp_path) -> None:
     with pytest.raises(BagError, match="compression"):
         BagWriter(tmp_path / "b", compression="gzip")
     assert not (tmp_path / "b").exists()
+
+
+def test_replay_from_a_start_time_with_its_own_clock(tmp_path) -> None:
+    """``--start 0.25`` skips the first quarter second of the bag; ``--clock 100`` publishes the
+    bag's time on /clock, from there on, rising. The subscriber runs before the player starts,
+    and gets every message."""
+    from rclpy.serialization import deserialize_message
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import String
+
+    domain = DOMAIN + 4
+    good = _small_bag(tmp_path / "good")  # 50 messages, 10 ms apart, from t = 1 s
+    out = tmp_path / "got.json"
+    probe = subprocess.Popen([sys.executable, str(HELPERS / "sub_probe.py"), str(out),
+                              "/chatter=std_msgs/msg/String=reliable", "/clock=rosgraph_msgs/msg/Clock=best_effort"],
+                             env=_env(domain), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    try:
+        _wait_line(probe, "subscribed", 60)
+        r = subprocess.run([PNMPC, "replay", str(good), "--start", "0.25", "--clock", "100"], env=_env(domain),
+                           capture_output=True, text=True, timeout=60)  # fmt: skip
+        assert r.returncode == 0, r.stderr
+        time.sleep(0.3)
+        code, _, err = _interrupt(probe)
+        assert code == 0, err
+    finally:
+        if probe.poll() is None:
+            probe.kill()
+    got = json.loads(out.read_text())
+    chatter = [deserialize_message(bytes.fromhex(h), String).data for h in got["/chatter"]]
+    assert chatter == [f"hello {k}" for k in range(25, 50)]
+    ns = [(c.sec * 10**9 + c.nanosec) for c in (deserialize_message(bytes.fromhex(h), Clock).clock for h in got["/clock"])]
+    assert len(ns) >= 10 and ns == sorted(ns)
+    assert 10**9 + 250 * 10**6 <= ns[0] and ns[-1] <= 10**9 + 600 * 10**6

@@ -156,6 +156,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             if unknown:
                 raise BagError(f"bag {args.bag}: no topic {', '.join(unknown)} "
                                f"(it has {', '.join(sorted(reader.summary.topics))})")  # fmt: skip
+        if not reader.summary.complete:
+            print(f"pnmpc replay: warning: bag {args.bag} is incomplete (its recorder did not finish); "
+                  f"playing the {reader.summary.message_count} messages up to where it stops", file=sys.stderr)  # fmt: skip
         if args.start > reader.summary.duration_s:
             raise BagError(f"--start {args.start:g}: the bag lasts only {reader.summary.duration_s:.3f} s")
         if args.clock is not None and topo.CLOCK_TOPIC.name in (args.topics or reader.summary.topics):
