@@ -86,7 +86,7 @@ def test_suite_shows_its_five_nodes_and_typed_topics_in_the_ros_graph(lockstep_r
         assert p["counts"].get(name, 0) >= 1, name
     # From the moment this probe was matched (discovery takes a moment) to the end of the run, the
     # samples arrived: 0.6 s at 2 ms is 301. (A Python reader of 23 topics may drop a few when the
-    # writers' keep-last-10 history moves on; the suite's own nodes cannot, the loop waits for them.)
+    # writers' keep-last-100 history moves on; the suite's own nodes cannot, the loop waits for them.)
     stamps = sorted(int(k) for k in p["ee"])
     assert stamps[-1] >= 590_000_000 and stamps[0] <= 100_000_000
     expected = (stamps[-1] - stamps[0]) // 2_000_000 + 1

@@ -12,8 +12,9 @@ from dataclasses import dataclass
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-#: Reliable, keep the last 10: the lockstep loop must not lose a sample.
-RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+#: Reliable, keep the last 100: the lockstep loop must not lose a sample, and neither must a node
+#: fed from a bag (a replay can run a burst ahead of a busy reader) or a slow Python tool.
+RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE)  # fmt: skip
 #: Realtime mode's sample topics: a stale sample is worth nothing, so none is queued.
 LATEST = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
@@ -42,7 +43,7 @@ class Topic:
 
     @property
     def qos_name(self) -> str:
-        name = {id(RELIABLE): "reliable, keep last 10", id(LATCHED): "reliable, transient local, keep last 1",
+        name = {id(RELIABLE): "reliable, keep last 100", id(LATCHED): "reliable, transient local, keep last 1",
                 id(CLOCK): "best effort, keep last 1"}[id(self.qos)]  # fmt: skip
         if self.qos_for("realtime") is not self.qos:
             name += " (realtime mode: best effort, keep last 1)"
