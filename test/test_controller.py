@@ -7,8 +7,8 @@ import re
 
 import numpy as np
 import pytest
-from conftest import CONFIG, write_yaml
 
+from conftest import write_yaml
 from pnmpc_core.controller import (
     ControllerSettings,
     PassivitySettings,
@@ -21,6 +21,8 @@ from pnmpc_core.qp import SolverSettings
 from pnmpc_core.reference import HoldReference, ReferenceSettings, make_reference
 from pnmpc_core.task_space import task_dynamics
 from pnmpc_ros.offline import initial_task_pose
+
+from conftest import CONFIG
 
 
 def _controller(model: RobotModel, **kw) -> PnmpcController:
@@ -107,8 +109,8 @@ def test_terminal_law_satisfies_the_passivity_constraint_at_random_states(model:
 
 def test_passivity_constraint_holds_on_every_applied_input_of_the_paper_transient(model: RobotModel) -> None:
     """The first 0.6 s of eq 23 from the 0.2 m offset, controller and true plant in the loop."""
-    from plant_sim.plant import PlantSettings
     from pnmpc_ros.offline import passivity_violations, run_scenario
+    from plant_sim.plant import PlantSettings
 
     s = load_controller_settings(CONFIG / "controller.yaml")
     # A lightly damped stage cost (velocity weight 1), under which the optimiser pushes against the

@@ -10,8 +10,8 @@ from __future__ import annotations
 import dataclasses
 
 import pytest
-from conftest import CONFIG
 
+from conftest import CONFIG
 from plant_sim.plant import PerturbationSettings, PlantSettings, load_plant_settings
 from pnmpc_core.controller import load_controller_settings
 from pnmpc_core.model import RobotModel

@@ -13,11 +13,7 @@ import numpy as np
 
 from plant_sim.errors import PlantError
 from plant_sim.plant import PlantSettings, load_plant_settings
-from pnmpc_core.controller import (
-    ControllerSettings,
-    even_blocking,
-    load_controller_settings,
-)
+from pnmpc_core.controller import ControllerSettings, even_blocking, load_controller_settings
 from pnmpc_core.description import default_config_dir
 from pnmpc_core.errors import PnmpcError
 from pnmpc_core.model import RobotModel

@@ -38,7 +38,7 @@ class Monitor(Node):
         self.create_subscription(DiagnosticArray, topo.DIAGNOSTICS.name, self._on_diag, topo.DIAGNOSTICS.qos_for(mode))
         if record is not None:
             # Serialized subscriptions: a callback only appends bytes, decoded after the run.
-            def keep(key: str):
+            def keep(key: str):  # noqa: ANN202
                 store = self.raw.setdefault(key, [])
                 return store.append
 

@@ -15,15 +15,15 @@ from . import ensure_ros_environment
 
 ensure_ros_environment()
 
-import rclpy
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
-from rclpy.signals import SignalHandlerOptions
+import rclpy  # noqa: E402
+from rclpy.executors import ExternalShutdownException  # noqa: E402
+from rclpy.experimental import EventsExecutor  # noqa: E402
+from rclpy.signals import SignalHandlerOptions  # noqa: E402
 
-from plant_sim.errors import PlantError
-from pnmpc_core.errors import PnmpcError
+from pnmpc_core.errors import PnmpcError  # noqa: E402
+from plant_sim.errors import PlantError  # noqa: E402
 
-from .nodes import NODE_CLASSES
+from .nodes import NODE_CLASSES  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -35,13 +35,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from plant_sim.errors import PlantError
 from plant_sim.plant import Plant, load_plant_settings
-from pnmpc_core.controller import (
-    VARIANTS,
-    PnmpcController,
-    WeightSettings,
-    even_blocking,
-    load_controller_settings,
-)
+from pnmpc_core.controller import VARIANTS, PnmpcController, WeightSettings, even_blocking, load_controller_settings
 from pnmpc_core.description import default_config_dir
 from pnmpc_core.errors import PnmpcError
 from pnmpc_core.model import RobotModel, task_kinematics

@@ -145,7 +145,7 @@ def scenario_metrics(arrays: dict[str, np.ndarray], *, controller: str) -> dict[
     m: dict[str, Any] = {
         "controller": controller,
         "duration_s": float(t[-1]),
-        "samples": len(t),
+        "samples": int(len(t)),
         "rms_position_error_m": float(np.sqrt(np.mean(err[steady] ** 2))) if steady.any() else None,
         "max_position_error_m": float(err[steady].max()) if steady.any() else None,
         "initial_position_error_m": float(err[0]),

@@ -19,10 +19,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from . import ensure_ros_environment
-
-ensure_ros_environment()
-
+# rclpy may be imported here: importing pnmpc_ros has set up its environment.
 import rclpy
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -30,12 +27,7 @@ from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 
 from . import topology as topo
-from .argtypes import (
-    add_dds_options,
-    apply_dds_options,
-    non_negative_float,
-    positive_float,
-)
+from .argtypes import add_dds_options, apply_dds_options, non_negative_float, positive_float
 from .bag import BagError, BagReader
 from .qos import qos_from_dict
 from .ros_types import message_class

@@ -20,20 +20,12 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from . import ensure_ros_environment
-
-ensure_ros_environment()
-
+# rclpy may be imported here: importing pnmpc_ros has set up its environment.
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
-from .argtypes import (
-    add_dds_options,
-    apply_dds_options,
-    non_negative_float,
-    positive_float,
-)
+from .argtypes import add_dds_options, apply_dds_options, non_negative_float, positive_float
 from .bag import COMPRESSIONS, BagError, BagWriter
 from .qos import qos_from_endpoints, qos_to_dict
 from .ros_types import message_class

@@ -6,12 +6,11 @@ import json
 import sys
 import time
 
+import pnmpc_ros  # noqa: F401
 import rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
-
-import pnmpc_ros  # noqa: F401
 
 
 def main() -> None:
@@ -22,7 +21,7 @@ def main() -> None:
     if not client.wait_for_services(timeout_sec=30.0):
         raise SystemExit("parameter services not found")
 
-    def run(fut):
+    def run(fut):  # noqa: ANN001, ANN202
         rclpy.spin_until_future_complete(node, fut, timeout_sec=10.0)
         return fut.result()
 

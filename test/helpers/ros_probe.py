@@ -12,6 +12,7 @@ import argparse
 import json
 import time
 
+import pnmpc_ros  # noqa: F401  (sets up the ROS environment)
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
@@ -19,7 +20,6 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-import pnmpc_ros  # noqa: F401  (sets up the ROS environment)
 from pnmpc_ros import topology as topo
 from pnmpc_ros.messages import from_stamp
 
@@ -48,7 +48,7 @@ def main() -> None:
     sim_time = [0.0]
 
     def counter(name: str):
-        def cb(msg) -> None:
+        def cb(msg) -> None:  # noqa: ANN001
             counts[name] = counts.get(name, 0) + 1
             now = time.monotonic()
             first_last.setdefault(name, [now, now])[1] = now
@@ -106,8 +106,8 @@ def main() -> None:
         due = time.monotonic() - last_batch[0] > 1.5 and rejected == 0
         if args.publish_bad_commands and due and bad_pub.get_subscription_count() > 0 and time.monotonic() - t0 > 2.0:
             last_batch[0] = time.monotonic()
-            from pnmpc_core.description import default_config_dir
             from pnmpc_core.model import RobotModel
+            from pnmpc_core.description import default_config_dir
             from pnmpc_ros.messages import command_msg
 
             layout = RobotModel.from_yaml(default_config_dir() / "robot.yaml").layout
