@@ -12,6 +12,7 @@ free-joint linear velocity, w x y z quaternion) stay inside.
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -246,6 +247,13 @@ def build_spec(
     return spec
 
 
+_log = logging.getLogger("plant_sim")
+
+
+def _mujoco_warning(text: str) -> None:
+    _log.warning("MuJoCo: %s", text)
+
+
 class Plant:
     """A fixed-step MuJoCo simulation of the robot. Deterministic for a given noise seed."""
 
@@ -269,6 +277,9 @@ class Plant:
         except ValueError as exc:  # MuJoCo's compiler errors
             raise PlantError(f"MuJoCo rejected the model: {exc}") from None
         self.data = mujoco.MjData(self.model)
+        # MuJoCo's default handler appends every warning to MUJOCO_LOG.TXT in the working
+        # directory; divergence is reported by step() anyway, so its text goes to logging.
+        mujoco.set_mju_user_warning(_mujoco_warning)
         m = self.model
         self.n_joints = description.n_joints
         jids = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in joint_names]
