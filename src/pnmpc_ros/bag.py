@@ -28,7 +28,7 @@ from typing import Any
 import yaml
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
-from mcap.records import Channel, Chunk, Footer, Schema
+from mcap.records import Channel, Chunk, Footer, Header, Message, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.writer import CompressionType, IndexType, Writer
 
@@ -49,6 +49,8 @@ COMPRESSIONS = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none"
 #: rmw's "infinite" duration, as rosbag2 writes it in QoS YAML.
 INFINITE = {"sec": 9223372036, "nsec": 854775807}
 MCAP_MAGIC = b"\x89MCAP0\r\n"
+#: What the mcap library raises on a damaged or cut-off file.
+MCAP_ERRORS = (McapError, EOFError, struct.error, ValueError, RuntimeError, KeyError)
 
 
 class BagError(SuiteError):
@@ -81,7 +83,8 @@ def _split_type(type_name: str) -> tuple[str, str, str]:
 
 
 def _field_types(text: str, package: str) -> list[str]:
-    """The non-primitive field types of a .msg text, as ``pkg/msg/Type``, in order of appearance."""
+    """The non-primitive field types of a .msg text as written there (``builtin_interfaces/Time``):
+    a bare ``Type`` qualified with the package, ``Header`` as ``std_msgs/Header``."""
     out: list[str] = []
     for raw in text.splitlines():
         line = raw.split("#", 1)[0].strip()
@@ -97,17 +100,7 @@ def _field_types(text: str, package: str) -> list[str]:
         if base == "Header":
             base = "std_msgs/Header"
         pkg, _, name = base.rpartition("/")
-        out.append(f"{pkg or package}/msg/{name}")
-    return out
-
-
-def _field_type_names(text: str, package: str) -> list[str]:
-    """Non-primitive field types as written in the .msg (``builtin_interfaces/Time``), a bare
-    ``Type`` qualified with the package, ``Header`` as ``std_msgs/Header``."""
-    out = []
-    for t in _field_types(text, package):
-        pkg, _, name = _split_type(t)
-        out.append(f"{pkg}/{name}")
+        out.append(f"{pkg or package}/{name}")
     return out
 
 
@@ -121,7 +114,7 @@ def message_definition(type_name: str) -> str:
     out = [text]
 
     def visit(t: str, body: str) -> None:
-        for dep in sorted(set(_field_type_names(body, t.split("/")[0]))):
+        for dep in sorted(set(_field_types(body, t.split("/")[0]))):
             if dep in seen:
                 continue
             seen.add(dep)
@@ -230,14 +223,19 @@ def _write_atomically(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
-def prepare_bag_dir(path: Path) -> Path:
-    """Create a new bag folder: refuse an existing one, name a missing parent or an unwritable place."""
+def check_new_bag_dir(path: Path) -> None:
+    """A bag may be created here: nothing there yet, and its parent is a folder."""
     if path.exists():
         raise BagError(f"bag {path}: already exists (a bag is never overwritten; choose a new name)")
     if path.parent.exists() and not path.parent.is_dir():
         raise BagError(f"bag {path}: {path.parent} is not a folder")
     if not path.parent.is_dir():
         raise BagError(f"bag {path}: parent folder {path.parent} does not exist")
+
+
+def prepare_bag_dir(path: Path) -> Path:
+    """Create a new bag folder: refuse an existing one, name a missing parent or an unwritable place."""
+    check_new_bag_dir(path)
     try:
         path.mkdir()
     except OSError as exc:
@@ -407,7 +405,6 @@ class BagReader:
         _require(len(files) == 1, str(meta_path), f"{len(files)} files: split bags are not supported")
         self.file = self.path / files[0]
         _require(self.file.is_file(), str(meta_path), f"lists {files[0]}, which is missing")
-        self.metadata = info
         self.summary = self._scan()
 
     # The file is read twice at most: once here (channels, counts, completeness), once per iteration.
@@ -444,10 +441,10 @@ class BagReader:
                     yield from inner
                 else:
                     yield rec
-        except (McapError, EOFError, struct.error, ValueError, RuntimeError, KeyError) as exc:
+        except MCAP_ERRORS as exc:
             if self._complete_flag:  # a finished file must read to its end
                 raise BagError(f"{self.file}: corrupt MCAP: {exc}") from None
-            self.truncated_at = f.tell()
+            pass  # the cut-off tail: what came before it stands
 
     def _scan(self) -> BagSummary:
         with self._open_stream() as f:
@@ -456,16 +453,16 @@ class BagReader:
             if self._complete_flag:
                 try:
                     summary = SeekingReader(f).get_summary()
-                except (McapError, EOFError, struct.error, ValueError, RuntimeError) as exc:
+                except MCAP_ERRORS as exc:
                     raise BagError(f"{self.file}: corrupt MCAP summary: {exc}") from None
                 f.seek(0)
             else:
                 summary = None
-            self.truncated_at: int | None = None
             schemas: dict[int, Schema] = {}
             channels: dict[int, Channel] = {}
             counts: dict[int, int] = {}
-            start, end, chunks, header_ok = None, 0, 0, False
+            self._check_header(f)
+            start, end, chunks = None, 0, 0
             compression = "none"
             if summary is not None and summary.statistics is not None:
                 schemas, channels = dict(summary.schemas), dict(summary.channels)
@@ -474,26 +471,19 @@ class BagReader:
                     start, end = summary.statistics.message_start_time, summary.statistics.message_end_time
                 chunks = summary.statistics.chunk_count
                 compression = next((c.compression for c in summary.chunk_indexes), "none") or "none"
-                header_ok = self._check_header(f)
             else:
                 for rec in self._records(f):
-                    name = type(rec).__name__
-                    if name == "Header":
-                        header_ok = rec.profile == PROFILE
-                        if not header_ok:
-                            raise BagError(f"{self.file}: MCAP profile {rec.profile!r}, not {PROFILE!r} (not a rosbag2 bag)")
-                    elif isinstance(rec, Schema):
+                    if isinstance(rec, Schema):
                         schemas[rec.id] = rec
                     elif isinstance(rec, Channel):
                         channels[rec.id] = rec
-                    elif name == "Message":
+                    elif isinstance(rec, Message):
                         counts[rec.channel_id] = counts.get(rec.channel_id, 0) + 1
                         start = rec.log_time if start is None else min(start, rec.log_time)
                         end = max(end, rec.log_time)
                     elif isinstance(rec, Footer):
                         break
                 chunks, compression = self._chunks_seen, self._compression_seen
-            _require(header_ok, str(self.file), f"MCAP profile is not {PROFILE!r} (not a rosbag2 bag)")
         topics: dict[str, TopicInfo] = {}
         self._channel_topic: dict[int, tuple[str, str]] = {}
         for cid, ch in channels.items():
@@ -505,40 +495,45 @@ class BagReader:
             topics[ch.topic] = TopicInfo(ch.topic, schema.name, qos, ch.metadata.get("topic_type_hash", ""),
                                          counts.get(cid, 0))  # fmt: skip
             self._channel_topic[cid] = (ch.topic, schema.name)
-        self._schemas = {s.name: s.data.decode() for s in schemas.values()}
         return BagSummary(topics, start or 0, end, self._complete_flag, self.file, size, chunks, compression)
 
-    def _check_header(self, f: Any) -> bool:
+    def _check_header(self, f: Any) -> None:
+        """The first record must be the header of the ros2 profile."""
+        try:
+            rec = next(iter(StreamReader(f, skip_magic=False).records), None)
+        except MCAP_ERRORS as exc:
+            raise BagError(f"{self.file}: corrupt MCAP header: {exc}") from None
         f.seek(0)
-        rec = next(iter(StreamReader(f, skip_magic=False).records))
-        f.seek(0)
-        if getattr(rec, "profile", None) != PROFILE:
-            raise BagError(f"{self.file}: MCAP profile {getattr(rec, 'profile', None)!r}, not {PROFILE!r} (not a rosbag2 bag)")
-        return True
+        profile = rec.profile if isinstance(rec, Header) else None
+        if profile != PROFILE:
+            raise BagError(f"{self.file}: MCAP profile {profile!r}, not {PROFILE!r} (not a rosbag2 bag)")
 
-    def definition(self, type_name: str) -> str:
-        return self._schemas[type_name]
+    def require_topics(self, topics: Sequence[str] | None) -> list[str]:
+        """``topics`` (every topic of the bag when None), each checked to be in the bag."""
+        if not topics:
+            return sorted(self.summary.topics)
+        unknown = [t for t in topics if t not in self.summary.topics]
+        if unknown:
+            raise BagError(f"bag {self.path}: no topic {', '.join(unknown)} "
+                           f"(it has {', '.join(sorted(self.summary.topics))})")  # fmt: skip
+        return list(topics)
 
     def messages(self, topics: Sequence[str] | None = None, start_ns: int | None = None) -> Iterator[BagMessage]:
         """Messages in log-time order (ties in file order), optionally only some topics, from a time on."""
-        wanted = set(self.summary.topics) if topics is None else set(topics)
-        unknown = wanted - set(self.summary.topics)
-        if unknown:
-            raise BagError(f"bag {self.path}: no topic {', '.join(sorted(unknown))} "
-                           f"(it has {', '.join(sorted(self.summary.topics))})")  # fmt: skip
+        wanted = set(self.require_topics(topics))
         with self._open_stream() as f:
             if self.summary.complete:
                 try:
                     it = SeekingReader(f).iter_messages(topics=sorted(wanted), start_time=start_ns, log_time_order=True)
                     for _schema, ch, msg in it:
                         yield BagMessage(ch.topic, _schema.name, msg.data, msg.log_time, msg.publish_time, msg.sequence)
-                except (McapError, EOFError, struct.error, ValueError, RuntimeError) as exc:
+                except MCAP_ERRORS as exc:
                     raise BagError(f"{self.file}: corrupt MCAP: {exc}") from None
                 return
             # After a crash there is no index: read linearly, then order by log time.
             msgs = []
             for rec in self._records(f):
-                if type(rec).__name__ == "Message" and rec.channel_id in self._channel_topic:
+                if isinstance(rec, Message) and rec.channel_id in self._channel_topic:
                     topic, type_name = self._channel_topic[rec.channel_id]
                     if topic in wanted and (start_ns is None or rec.log_time >= start_ns):
                         msgs.append(BagMessage(topic, type_name, rec.data, rec.log_time, rec.publish_time, rec.sequence))

@@ -26,12 +26,6 @@ from .offline import CONTROLLERS, run_scenario
 from .outputs import prepare_out, write_run
 from .progress import ProgressBar
 
-_positive_float = positive_float
-_non_negative_float = non_negative_float
-_positive_int = positive_int
-_seed = seed
-
-
 def _settings(args: argparse.Namespace) -> tuple[RobotModel, PlantSettings, ControllerSettings]:
     model = RobotModel.from_yaml(args.config)
     plant_settings = load_plant_settings(args.plant_config)
@@ -122,22 +116,22 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def common(p: argparse.ArgumentParser) -> None:
-        p.add_argument("--duration", type=_positive_float, default=10.0, help="simulated seconds (default 10)")
+        p.add_argument("--duration", type=positive_float, default=10.0, help="simulated seconds (default 10)")
         p.add_argument("--out", required=True, help="output folder (created; must be empty unless --overwrite)")
         p.add_argument("--overwrite", action="store_true", help="allow writing into a non-empty --out")
         p.add_argument("--config", default=str(cfg / "robot.yaml"), help="robot description YAML")
         p.add_argument("--plant-config", default=str(cfg / "plant.yaml"), help="plant settings YAML")
         p.add_argument("--controller-config", default=str(cfg / "controller.yaml"), help="controller settings YAML")
-        p.add_argument("--horizon", type=_positive_int, default=None, help="override the horizon Np")
-        p.add_argument("--payload-scale", type=_positive_float, default=None,
+        p.add_argument("--horizon", type=positive_int, default=None, help="override the horizon Np")
+        p.add_argument("--payload-scale", type=positive_float, default=None,
                        help="scale the plant's payload mass and inertia (the model keeps the nominal)")  # fmt: skip
         p.add_argument("--no-bias", action="store_true", help="switch the bias correction off")
-        p.add_argument("--deadline", type=_non_negative_float, default=None,
+        p.add_argument("--deadline", type=non_negative_float, default=None,
                        help="solver deadline in s (0: no check, so results do not depend on machine load)")  # fmt: skip
 
     sim = sub.add_parser("simulate", help="run the MuJoCo plant offline (no DDS) and write its outputs")
     sim.add_argument("--controller", choices=CONTROLLERS, default="pnmpc")
-    sim.add_argument("--initial-velocity-seed", type=_seed, default=None,
+    sim.add_argument("--initial-velocity-seed", type=seed, default=None,
                      help="start from a seeded random velocity instead of rest")  # fmt: skip
     common(sim)
     sim.set_defaults(func=cmd_simulate)

@@ -65,10 +65,6 @@ class Monitor(Node):
                   (t.name in (topo.DIAGNOSTICS.name,) or (self.model is not None and t.name in self.recorded))]
         return all(self.count_publishers(t.name) >= 1 for t in topics)
 
-    def subscribed(self, node: str, topics: list[str]) -> bool:
-        """Has ``node`` subscribed to every one of ``topics``?"""
-        return all(any(i.node_name == node for i in self.get_subscriptions_info_by_topic(t)) for t in topics)
-
     def missing(self) -> set[str]:
         return self.expected - set(self.get_node_names())
 

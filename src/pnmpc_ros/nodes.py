@@ -46,6 +46,7 @@ from pnmpc_core.urdf import PAYLOAD_LINK
 
 from . import messages as m
 from . import topology as topo
+from .graph import subscribed_by
 from .offline import initial_task_pose
 
 TICK_S = 0.05  # a step also runs this often (wall clock) when nothing arrives
@@ -149,8 +150,8 @@ class SuiteNode(Node):
     def newest_complete(self, trigger: StampedStore, *others: StampedStore) -> int | None:
         """The unhandled sample to answer now, once its inputs have all arrived.
 
-        In lockstep that is the oldest unhandled sample; in realtime it is the newest, but a slower input must not starve
-        the node while newer samples keep coming, so an older complete sample is taken.
+        In lockstep that is the oldest unhandled sample. In realtime it is the newest complete
+        one: a slower input must not starve the node while newer samples keep coming.
         """
         ns = self.next_sample(trigger)
         if ns is None:
@@ -280,12 +281,6 @@ class PlantSimulator(SuiteNode):
     def ns(self) -> int:
         return self.k * self.Ts_ns
 
-    def _node_subscribed(self) -> bool:
-        if not self.wait_for_node:
-            return True
-        return all(any(i.node_name == self.wait_for_node for i in self.get_subscriptions_info_by_topic(name))
-                   for name in self._counted)  # fmt: skip
-
     def _store_command(self, msg: JointState) -> None:
         self._pending.append(msg)
         self._arrivals.append((m.from_stamp(msg.header.stamp), time.monotonic()))
@@ -355,7 +350,8 @@ class PlantSimulator(SuiteNode):
                 self._publish_sample()
             return
         if self._sent_at < 0:
-            if self.p_js.get_subscription_count() >= self.wait_for and self._node_subscribed():
+            if self.p_js.get_subscription_count() >= self.wait_for and (
+                    not self.wait_for_node or subscribed_by(self, self.wait_for_node, self._counted)):
                 self._publish_sample()
             return
         stamp = self._take_command()

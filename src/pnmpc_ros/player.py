@@ -42,7 +42,7 @@ class Player(Node):
     def __init__(self, reader: BagReader, topics: Sequence[str] | None = None, name: str = "pnmpc_player") -> None:
         super().__init__(name)
         self.reader = reader
-        self.topics = list(topics) if topics else sorted(reader.summary.topics)
+        self.topics = reader.require_topics(topics)
         self.publishers_by_topic: dict[str, Any] = {}
         for t in self.topics:
             info = reader.summary.topics[t]
@@ -143,25 +143,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = ap.parse_args(list(sys.argv[1:] if argv is None else argv))
     try:
         reader = BagReader(Path(args.bag))
-        if args.topics:
-            unknown = [t for t in args.topics if t not in reader.summary.topics]
-            if unknown:
-                raise BagError(f"bag {args.bag}: no topic {', '.join(unknown)} "
-                               f"(it has {', '.join(sorted(reader.summary.topics))})")  # fmt: skip
+        topics = reader.require_topics(args.topics)
         if not reader.summary.complete:
             print(f"pnmpc replay: warning: bag {args.bag} is incomplete (its recorder did not finish); "
                   f"playing the {reader.summary.message_count} messages up to where it stops", file=sys.stderr)  # fmt: skip
         if args.start > reader.summary.duration_s:
             raise BagError(f"--start {args.start:g}: the bag lasts only {reader.summary.duration_s:.3f} s")
-        if args.clock is not None and topo.CLOCK_TOPIC.name in (args.topics or reader.summary.topics):
-            if args.topics is None:
-                print("pnmpc replay: --clock given: the recorded /clock is not played", file=sys.stderr)
     except BagError as exc:
         print(f"pnmpc replay: error: {exc}", file=sys.stderr)
         return 2
-    topics = args.topics or sorted(reader.summary.topics)
-    if args.clock is not None:
-        topics = [t for t in topics if t != topo.CLOCK_TOPIC.name]
+    if args.clock is not None and topo.CLOCK_TOPIC.name in topics:
+        print("pnmpc replay: --clock given: the recorded /clock is not played", file=sys.stderr)
+        topics.remove(topo.CLOCK_TOPIC.name)
     apply_dds_options(args)
     rclpy.init(args=[sys.argv[0]], signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
     stop = threading.Event()

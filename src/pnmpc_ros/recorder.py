@@ -18,13 +18,14 @@ import time
 from collections import deque
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 # rclpy may be imported here: importing pnmpc_ros has set up its environment.
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
+from . import topology as topo
 from .argtypes import add_dds_options, apply_dds_options, non_negative_float, positive_float
 from .bag import COMPRESSIONS, BagError, BagWriter
 from .qos import qos_from_endpoints, qos_to_dict
@@ -37,19 +38,25 @@ DISCOVERY_PERIOD_S = 0.1
 READER_DEPTH = 1000
 
 
+class NewTopic(NamedTuple):
+    """A channel to register, queued with the messages so that only the writer thread touches the bag."""
+
+    name: str
+    type_name: str
+    offered_qos: list[dict[str, Any]]
+
+
 class Recorder(Node):
     """Subscribes (serialized) to the topics and hands every message to a :class:`BagWriter`."""
 
     def __init__(self, writer: BagWriter, topics: Sequence[str] | None = None, *, flush_period_s: float = 1.0,
-                 name: str = "pnmpc_recorder") -> None:  # fmt: skip
+                 name: str = topo.RECORDER) -> None:  # fmt: skip
         super().__init__(name)
         self.writer = writer
         self.wanted = list(topics) if topics else None
         self.flush_period_s = flush_period_s
-        self.queue: deque[tuple[str, bytes, int, int, int]] = deque()
+        self.queue: deque[tuple[str, bytes, int, int, int] | NewTopic] = deque()
         self.subscribed: dict[str, str] = {}  # topic -> type
-        self._pending_topics: dict[str, tuple[str, list[dict[str, Any]]]] = {}
-        self.received = 0
         self._stop = threading.Event()
         self._error: BaseException | None = None
         self._thread = threading.Thread(target=self._write_loop, name="bag-writer", daemon=True)
@@ -82,15 +89,9 @@ class Recorder(Node):
                 continue
             offered = [qos_to_dict(p.qos_profile) for p in pubs if p.topic_type == type_name]
             qos = qos_from_endpoints([p.qos_profile for p in pubs], depth=READER_DEPTH)
-            self.writer_add_topic(topic, type_name, offered)
+            self.queue.append(NewTopic(topic, type_name, offered))
             self.create_subscription(msg_type, topic, self._on_message(topic), qos, raw=True)
             self.subscribed[topic] = type_name
-
-    def writer_add_topic(self, topic: str, type_name: str, offered: list[dict[str, Any]]) -> None:
-        # Channels are registered from the executor thread while the writer thread adds
-        # messages: the queue carries the registration, so only one thread touches the bag.
-        self._pending_topics[topic] = (type_name, offered)
-        self.queue.append(("", topic.encode(), 0, 0, 0))
 
     def _on_message(self, topic: str):
         append = self.queue.append
@@ -115,14 +116,11 @@ class Recorder(Node):
             while True:
                 stopping = self._stop.is_set()
                 while queue:
-                    topic, data, log_ns, pub_ns, seq = queue.popleft()
-                    if not topic:  # a new channel
-                        name = data.decode()
-                        type_name, offered = self._pending_topics.pop(name)
-                        writer.add_topic(name, type_name, offered)
-                        continue
-                    writer.add_message(topic, data, log_ns, pub_ns, seq)
-                    self.received += 1
+                    item = queue.popleft()
+                    if isinstance(item, NewTopic):
+                        writer.add_topic(*item)
+                    else:
+                        writer.add_message(*item)
                 if time.monotonic() - last_flush >= self.flush_period_s:
                     writer.flush()
                     last_flush = time.monotonic()
@@ -192,11 +190,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         while not stop.is_set():
             executor.spin_once(timeout_sec=0.05)
-            if not announced and not rec.missing and (rec.subscribed or args.topics is None):
-                if args.topics is not None or time.monotonic() - t0 > 0.5:
-                    # The start script waits for this line before it starts the loop.
-                    print(f"pnmpc record: recording {len(rec.subscribed)} topics to {args.bag}", flush=True)
-                    announced = True
+            # Said once: every named topic subscribed, or (recording everything) the first ones,
+            # given half a second of discovery. Scripts and tests wait for this line.
+            ready = not rec.missing if args.topics else bool(rec.subscribed) and time.monotonic() - t0 > 0.5
+            if ready and not announced:
+                print(f"pnmpc record: recording {len(rec.subscribed)} topics to {args.bag}", flush=True)
+                announced = True
             if args.duration and time.monotonic() - t0 >= args.duration:
                 break
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -49,8 +49,8 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-RECORDER = "recorder"
-RECORDER_NODE = "pnmpc_recorder"
+RECORDER = "recorder"  # its key among the processes
+RECORDER_GRACE_S = 10.0  # writing the rest of the queue and the summary
 
 
 def recorded_topics(nodes: Sequence[str]) -> list[str]:
@@ -69,7 +69,7 @@ def _node_command(name: str, args: argparse.Namespace) -> list[str]:
         readers = len(topo.JOINT_STATES.subscribers) if set(args.nodes) != {PLANT} else 0
         cmd += ["-p", f"{PLANT}:wait_for_subscribers:={readers + (2 if args.out else 1) + bool(args.record)}"]
         if args.record:
-            cmd += ["-p", f"{PLANT}:wait_for_node:={RECORDER_NODE}"]
+            cmd += ["-p", f"{PLANT}:wait_for_node:={topo.RECORDER}"]
     if name == topo.CONTROLLER and args.controller:
         cmd += ["-p", f"{topo.CONTROLLER}:variant:={args.controller}"]
     return cmd
@@ -101,11 +101,12 @@ class Suite:
     def stop(self, grace_s: float = STOP_GRACE_S) -> None:
         """Ctrl-C every node, then kill what is still running after ``grace_s``. The recorder
         goes last, so that it has every message the nodes sent."""
-        nodes = {n: p for n, p in self.procs.items() if n != RECORDER}
-        self._stop(nodes, grace_s)
+        self._stop({n: p for n, p in self.procs.items() if n != RECORDER}, grace_s)
         if RECORDER in self.procs:
-            time.sleep(0.3 if grace_s > DEATH_GRACE_S else 0.0)  # the last messages in flight
-            self._stop({RECORDER: self.procs[RECORDER]}, max(grace_s, 10.0 if grace_s > DEATH_GRACE_S else grace_s))
+            if grace_s > DEATH_GRACE_S:  # a clean stop: the last messages in flight, then the summary
+                time.sleep(0.3)
+                grace_s = max(grace_s, RECORDER_GRACE_S)
+            self._stop({RECORDER: self.procs[RECORDER]}, grace_s)
 
     @staticmethod
     def _stop(procs: dict[str, subprocess.Popen[bytes]], grace_s: float) -> None:
@@ -149,12 +150,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         record = RobotModel.from_yaml(default_config_dir() / "robot.yaml")
         arm = load_controller_settings(default_config_dir() / "controller.yaml").reference.arm
     if args.record:
-        bag = Path(args.record)
-        if bag.exists():
-            print(f"pnmpc start: error: --record {bag}: already exists (a bag is never overwritten)", file=sys.stderr)
-            return 2
-        if not bag.parent.is_dir():
-            print(f"pnmpc start: error: --record {bag}: parent folder {bag.parent} does not exist", file=sys.stderr)
+        from .bag import BagError, check_new_bag_dir
+
+        try:
+            check_new_bag_dir(Path(args.record))
+        except BagError as exc:
+            print(f"pnmpc start: error: --record: {exc}", file=sys.stderr)
             return 2
     suite = Suite(args)
     os.environ.update({k: v for k, v in suite.env.items() if k.startswith("ROS_")})
@@ -164,6 +165,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
 
+    from .graph import subscribed_by
     from .monitor import Monitor
 
     rclpy.init()
@@ -193,7 +195,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if PLANT in args.nodes:
             def ready() -> bool:
                 return monitor.matched(set(others)) and (
-                    not args.record or monitor.subscribed(RECORDER_NODE, recorded_topics(others)))
+                    not args.record or subscribed_by(monitor, topo.RECORDER, recorded_topics(others)))
 
             while not ready() and not suite.dead():
                 time.sleep(0.05)

@@ -56,6 +56,7 @@ KINEMATICS = "kinematics"
 CONTROLLER = "pnmpc_controller"
 REFERENCE = "reference_generator"
 NODES: tuple[str, ...] = (PLANT, PROCESS, KINEMATICS, CONTROLLER, REFERENCE)
+RECORDER = "pnmpc_recorder"  # not a suite node: `pnmpc record`, started by `pnmpc start --record`
 
 SAMPLE = "every control sample (500 Hz)"
 
