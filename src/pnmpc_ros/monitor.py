@@ -15,6 +15,7 @@ from pnmpc_core.model import RobotModel
 
 from . import messages as m
 from . import topology as topo
+from .errors import SuiteError
 from .offline import scenario_metrics
 from .ros_types import message_class
 from .run_arrays import run_arrays, run_topics
@@ -26,6 +27,7 @@ class Monitor(Node):
         super().__init__("pnmpc_start_monitor")
         self.expected = expected
         self.sim_time = 0.0
+        self.answered_time = 0.0  # the newest sample the controller has answered
         self.diag: dict[str, str] = {}
         self.fallbacks = 0
         self.samples = 0
@@ -52,18 +54,24 @@ class Monitor(Node):
         self.sim_time = max(self.sim_time, m.from_stamp(msg.header.stamp) * 1e-9)
 
     def _on_diag(self, msg: DiagnosticArray) -> None:
+        self.answered_time = max(self.answered_time, m.from_stamp(msg.header.stamp) * 1e-9)
         for st in msg.status:
             self.diag = {kv.key: kv.value for kv in st.values}
             self.samples += 1
             self.fallbacks += self.diag.get("fallback") == "True"
 
     def matched(self, nodes: set[str]) -> bool:
-        """Are the monitor's subscriptions matched to every topic that ``nodes`` publish?"""
+        """Are the monitor's subscriptions matched to every topic that ``nodes`` publish, and,
+        when recording, to the recorded topics of the nodes on other hosts too?"""
+        return not self.unmatched(nodes)
+
+    def unmatched(self, nodes: set[str]) -> list[str]:
         if not nodes <= set(self.get_node_names()):
-            return False
-        topics = [t for t in topo.all_topics() if t.publisher in nodes and
-                  (t.name in (topo.DIAGNOSTICS.name,) or (self.model is not None and t.name in self.recorded))]
-        return all(self.count_publishers(t.name) >= 1 for t in topics)
+            return sorted(nodes - set(self.get_node_names()))
+        remote = {t.publisher for t in topo.all_topics()} - self.expected
+        topics = [t for t in topo.all_topics() if (t.publisher in nodes and t.name == topo.DIAGNOSTICS.name) or
+                  (self.model is not None and t.name in self.recorded and (t.publisher in nodes | remote))]  # fmt: skip
+        return [t.name for t in topics if self.count_publishers(t.name) < 1]
 
     def missing(self) -> set[str]:
         return self.expected - set(self.get_node_names())
@@ -99,7 +107,8 @@ class Monitor(Node):
 
         arrays, incomplete = self.arrays()
         if len(arrays["t"]) < 2:
-            raise RuntimeError("nothing complete was recorded")
+            raise SuiteError(f"--out {out}: fewer than two samples arrived complete (every run topic at the same "
+                             "stamp); nothing written")  # fmt: skip
         metrics = scenario_metrics(arrays, controller=controller)
         metrics.update(tracked_arm=self.arm, source="pnmpc start (recorded over DDS)", incomplete_samples=incomplete)
         return write_run(out, self.model, arrays, metrics, f"{controller} over DDS (pnmpc start)")

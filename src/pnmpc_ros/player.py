@@ -66,8 +66,9 @@ class Player(Node):
         return out
 
     def wait_for_subscribers(self, timeout_s: float) -> dict[str, tuple[int, int]]:
-        """Wait until the graph is quiet and every subscriber in it has matched; what is still
-        unmatched after ``timeout_s`` (a QoS mismatch, say) is returned."""
+        """Wait until some subscriber is seen, the graph is quiet and every subscriber in it has
+        matched; what is still unmatched after ``timeout_s`` (a QoS mismatch, say) is returned.
+        With no subscriber at all, that is the whole ``timeout_s``."""
         t_end = time.monotonic() + timeout_s
         last, since = None, time.monotonic()
         while True:
@@ -76,7 +77,10 @@ class Player(Node):
             if state != last:
                 last, since = state, time.monotonic()
             quiet = time.monotonic() - since >= SETTLE_S
-            if quiet and not self.unmatched():
+            # Discovery gives no "done": until some subscriber has been seen at all, one may still
+            # be on its way (a loaded machine took 1.4 s), so the player waits the whole timeout.
+            anyone = any(seen for _matched, seen in state.values())
+            if quiet and anyone and not self.unmatched():
                 return {}
             if time.monotonic() >= t_end:
                 return self.unmatched()
@@ -132,7 +136,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--clock", type=positive_float, nargs="?", const=40.0, default=None, metavar="HZ",
                     help="publish /clock with the bag's time at HZ (default 40 when given)")  # fmt: skip
     ap.add_argument("--wait", type=non_negative_float, default=5.0,
-                    help="seconds to wait for running subscribers to match (default 5)")  # fmt: skip
+                    help="seconds to wait for running subscribers to match (default 5; "
+                    "the whole time when none appears)")  # fmt: skip
     add_dds_options(ap)
     ap.add_argument("--quiet", action="store_true")
     return ap

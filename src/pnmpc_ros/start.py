@@ -21,6 +21,7 @@ from pnmpc_core.description import default_config_dir
 
 from . import ensure_ros_environment
 from . import topology as topo
+from .errors import SuiteError
 from .topology import NODES, PLANT
 
 WAIT_FOR_GRAPH_S = 60.0
@@ -139,7 +140,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         from pnmpc_core.controller import load_controller_settings
         from pnmpc_core.model import RobotModel
 
-        from .errors import SuiteError
         from .outputs import prepare_out
 
         try:
@@ -197,8 +197,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                 return monitor.matched(set(others)) and (
                     not args.record or subscribed_by(monitor, topo.RECORDER, recorded_topics(others)))
 
+            said = False
             while not ready() and not suite.dead():
                 time.sleep(0.05)
+                if not said and time.monotonic() - t0 > 5.0:  # on another host, maybe not started yet
+                    print(f"pnmpc start: waiting for {', '.join(monitor.unmatched(set(others)))}", file=sys.stderr)
+                    said = True
                 if time.monotonic() - t0 > WAIT_FOR_GRAPH_S:
                     break
             suite.start([PLANT])
@@ -229,7 +233,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                 end = "\r" if tty else "\n"
                 print(monitor.status_line(), end=end, flush=True)
                 last_line = now
-            if args.duration and PLANT in args.nodes and monitor.sim_time >= args.duration - 1e-9:
+            if args.duration and PLANT in args.nodes and monitor.sim_time >= args.duration - 1e-9 and (
+                    # In lockstep the last sample is answered too, so a recording holds its command.
+                    args.mode != "lockstep" or topo.CONTROLLER not in args.nodes
+                    or monitor.answered_time >= args.duration - 1e-9):
                 break
     except KeyboardInterrupt:
         pass
@@ -239,10 +246,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         if not args.quiet:
             print("\n" + monitor.status_line(), flush=True)
         if out is not None and code == 0:
-            controller = args.controller or "pnmpc"
-            metrics = monitor.write(out, controller)
-            print(f"wrote {out}: trajectory.npz, metrics.json and figures ({metrics['samples']} samples, "
-                  f"{metrics['incomplete_samples']} incomplete)", flush=True)  # fmt: skip
+            try:
+                metrics = monitor.write(out, args.controller or "pnmpc")
+                print(f"wrote {out}: trajectory.npz, metrics.json and figures ({metrics['samples']} samples, "
+                      f"{metrics['incomplete_samples']} incomplete)", flush=True)  # fmt: skip
+            except SuiteError as exc:  # the rest of the shutdown still runs
+                print(f"pnmpc start: error: {exc}", file=sys.stderr)
+                code = 1
         stop_spinning.set()
         spinner.join()
         executor.shutdown()

@@ -83,6 +83,12 @@ def main() -> None:
         msg_type = getattr(importlib.import_module(f"{pkg}.msg"), type_name)
         node.create_subscription(msg_type, t.name, raw_counter(t.name), t.qos, raw=True)
     bad_pub = node.create_publisher(JointState, topo.COMMAND.name, topo.COMMAND.qos)
+    # The events executor (~20 us a message): with the single-threaded one (~300 us a message
+    # with these 26 subscriptions) this probe was the busiest reader and lost samples under load.
+    from rclpy.experimental import EventsExecutor
+
+    executor = EventsExecutor()
+    executor.add_node(node)
     def snapshot() -> dict:
         return {"nodes": sorted(node.get_node_names()),
                 "topics": {n: t for n, t in node.get_topic_names_and_types()}}
@@ -92,13 +98,13 @@ def main() -> None:
     sent_bad = False
     last_batch = [0.0]
     while time.monotonic() - t0 < args.seconds:
-        rclpy.spin_once(node, timeout_sec=0.05)
+        executor.spin_once(timeout_sec=0.05)
         if graph is None and args.until_sim_time and sim_time[0] >= 0.5 * args.until_sim_time:
             graph = snapshot()  # mid-run, while every node is surely up
         if args.until_sim_time and sim_time[0] >= args.until_sim_time - 1e-9:
             t_end = time.monotonic() + 1.0  # the last sample's other topics are still on their way
             while time.monotonic() < t_end:
-                rclpy.spin_once(node, timeout_sec=0.05)
+                executor.spin_once(timeout_sec=0.05)
             break
         # Send the batch of four bad commands; again every 1.5 s until the plant has seen one
         # (its side of discovery may lag ours), then no more.
