@@ -5,17 +5,26 @@
   ros__parameters:
     use_sim_time: true        # node clocks follow /clock, published by plant_simulator
     mode: lockstep            # lockstep (deterministic) | realtime
+    realtime_priority: 0      # realtime mode: SCHED_FIFO priority 1-99 (0: normal scheduler)
 plant_simulator:
   ros__parameters:
     duration_s: 0.0           # stop stepping at this simulation time (0: never)
     on_bad_command: hold      # hold the last valid command | safe (zero torque)
+    realtime_priority: 80     # the loop's two ends run ahead of the other nodes
+    clock_every: 10           # /clock every 10th sample (and the first and the last)
 pnmpc_controller:
   ros__parameters:
     variant: pnmpc            # pnmpc | pnmpc1 | nmpc | passivity (read-only)
     horizon: 10               # read-only
+    realtime_priority: 70
     weights.position: 1.0     # changeable while running (ros2 param set)
     weights.velocity: 10.0
     weights.input: 1.0e-4
+process_model:
+  ros__parameters:
+    realtime_priority: 60     # its y_m is the controller's bias: ahead of kinematics and the rest
 reference_generator:
   ros__parameters:
-    lookahead: 11             # points per reference message: horizon + 1
+    realtime_priority: 50     # a window every 20 ms, cheap, and the controller cannot run without one
+    window_every: 10          # samples between two reference windows
+    lookahead: 31             # points per window: two blocks and a horizon (>= window_every + horizon + 1)

@@ -78,12 +78,15 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--domain-id", type=int, default=77)
+    ap.add_argument("--runs", default="realtime:500,realtime:1000,lockstep:500",
+                    help="comma-separated mode:rate_hz pairs")
     args = ap.parse_args()
     print("| mode | rate | samples | latency median (ms) | latency p99 (ms) | missed samples | miss rate | sim s per wall s |")
     print("|---|---|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as tmpd:
         tmp = Path(tmpd)
-        for i, (mode, Ts) in enumerate((("realtime", 0.002), ("realtime", 0.001), ("lockstep", 0.002))):
+        runs = [(r.split(":")[0], 1.0 / float(r.split(":")[1])) for r in args.runs.split(",")]
+        for i, (mode, Ts) in enumerate(runs):
             d = run(mode, Ts, args.seconds, args.domain_id + i, tmp)
             steps = int(d.get("steps", 0))
             late = int(d.get("late", 0))

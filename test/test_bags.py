@@ -229,7 +229,7 @@ def test_replaying_sensors_into_a_fresh_controller_reproduces_its_commands(recor
     rec = _pnmpc(domain, "record", str(answers), "--topics", topo.COMMAND.name)
     try:
         _wait_line(rec, "recording", 60)
-        inputs = [topo.JOINT_STATES.name, topo.BASE_ODOM.name, topo.BIAS.name, topo.REFERENCE_TOPIC.name]
+        inputs = [topo.JOINT_STATES.name, topo.BASE_ODOM.name, topo.MODEL_OUTPUT.name, topo.REFERENCE_TOPIC.name]
         player = _pnmpc(domain, "replay", str(recorded_run["bag"]), "--topics", *inputs)
         out, err = player.communicate(timeout=120)
         assert player.returncode == 0, err

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from conftest import CONFIG, ros_env, wait_line
 
 from plant_sim.plant import load_plant_settings
@@ -64,8 +65,13 @@ def lockstep_run(tmp_path_factory):
     domain = DOMAIN
     out = tmp / "probe.json"
     probe = _probe(domain, out, "--seconds", "120", "--until-sim-time", "0.6")
-    time.sleep(1.0)
-    suite = _start(domain, "--duration", "0.6", "--quiet")
+    # The plant waits for the probe too (it subscribes to every plant topic), so that the probe
+    # sees the run from its first sample.
+    params = yaml.safe_load((CONFIG / "suite.yaml").read_text())
+    params["plant_simulator"]["ros__parameters"]["wait_for_node"] = "test_probe"
+    params_file = tmp / "suite.yaml"
+    params_file.write_text(yaml.safe_dump(params))
+    suite = _start(domain, "--duration", "0.6", "--quiet", "--params-file", str(params_file))
     code = suite.wait(timeout=150)
     probe.wait(timeout=150)
     return {"code": code, "stderr": suite.stderr.read(), "probe": json.loads(out.read_text()),
@@ -97,12 +103,14 @@ def test_suite_shows_its_five_nodes_and_typed_topics_in_the_ros_graph(lockstep_r
     for t in topo.all_topics():
         n = raw.get(t.name, 0)
         if t.rate == topo.SAMPLE and t.qos is topo.RELIABLE:
-            per_sample = 2 if t is topo.REFERENCE_TOPIC else 1  # the reference goes out one sample ahead
             # "Roughly its rate": at least 80 % of the samples reach this one busy reader, and no
             # more than one per sample, plus the few repeats of a sample nobody answered yet.
-            assert 0.8 * seen <= n <= per_sample * 301 + 20, (t.name, n, seen)
+            assert 0.8 * seen <= n <= 301 + 20, (t.name, n, seen)
+        elif t is topo.REFERENCE_TOPIC:
+            # a window every 10th sample, sent a block or two ahead: 0.6 s is 30 blocks
+            assert 0.8 * seen / 10 <= n <= 30 + 3 + 5, (n, seen)
         elif t is topo.CLOCK_TOPIC:
-            assert n >= 100, n  # best effort: most, not necessarily all
+            assert 0.5 * seen / 10 <= n <= 30 + 1 + 10, n  # best effort: most, not necessarily all
         elif t is topo.MARKERS:
             # every 20th sample; sample 0's markers also go out again with each re-send of sample 0
             repeats = raw[topo.JOINT_STATES.name] - 301

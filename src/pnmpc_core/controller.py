@@ -40,6 +40,7 @@ import numpy as np
 
 from .errors import PnmpcError
 from .model import RobotModel, task_error
+from .process_model import bias
 from .qp import INF, QpResult, SolverSettings, make_solver
 from .reference import Reference, ReferenceSettings
 from .settings import SettingsValueError, load_settings
@@ -348,11 +349,25 @@ class PnmpcController:
         alpha = self.Ts / (b.filter_time_constant_s + self.Ts)
         self.a_b += alpha * (sample - self.a_b)
 
-    def step(self, t: float, q: np.ndarray, v: np.ndarray, d: np.ndarray | None = None) -> ControlOutput:
+    def step(
+        self, t: float, q: np.ndarray, v: np.ndarray, d: np.ndarray | None = None, *, y_m: np.ndarray | None = None
+    ) -> ControlOutput:
+        """One sample. The bias comes as d = y - y_m, or as the model output y_m alone.
+
+        Given y_m, d is formed here from the task state this step evaluates anyway, so that a
+        distributed loop need not wait for a separate comparison after each measurement.
+        """
         t_start = time.perf_counter()
-        self.update_bias(d)
         n, lay = self.n, self.model.layout
         td = task_dynamics(self.model, self.ws, q, v)
+        if y_m is not None:
+            if d is not None:
+                raise PnmpcError("give the bias d or the model output y_m, not both")
+            y_m = np.asarray(y_m, dtype=float)
+            if y_m.shape != (2 * n,) or not np.all(np.isfinite(y_m)):
+                raise PnmpcError(f"model output y_m must be {2 * n} finite values, got shape {y_m.shape}")
+            d = bias(self.model, np.concatenate([td.mu, td.mudot]), y_m)
+        self.update_bias(d)
         times = t + self.Ts * np.arange(self.Np + 1)
         mu_r, mud_r, mudd_r = self.reference.sample(times)
         e = task_error(lay, td.mu, mu_r[0])

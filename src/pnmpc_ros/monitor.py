@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
-from sensor_msgs.msg import JointState
+from rclpy.qos import QoSProfile
+from rosgraph_msgs.msg import Clock
 
 from pnmpc_core.model import RobotModel
 
@@ -21,13 +22,21 @@ from .ros_types import message_class
 from .run_arrays import run_arrays, run_topics
 
 
+def _recording_qos(topic: topo.Topic, mode: str) -> QoSProfile:
+    """The topic's QoS, with a deep reader history: this script may be starved by the realtime
+    nodes for a while, and a best-effort sample it has no room for is gone."""
+    qos = topic.qos_for(mode)
+    return QoSProfile(history=qos.history, depth=max(qos.depth, 1000), reliability=qos.reliability,
+                      durability=qos.durability)  # fmt: skip
+
+
 class Monitor(Node):
     def __init__(self, expected: set[str], record: RobotModel | None = None, arm: str = "left",
                  mode: str = "lockstep") -> None:  # fmt: skip
         super().__init__("pnmpc_start_monitor")
         self.expected = expected
         self.sim_time = 0.0
-        self.answered_time = 0.0  # the newest sample the controller has answered
+        self._answered = 0.0
         self.diag: dict[str, str] = {}
         self.fallbacks = 0
         self.samples = 0
@@ -36,8 +45,12 @@ class Monitor(Node):
         self.raw: dict[str, list[bytes]] = {}
         self.types: dict[str, type] = {}
         self.recorded: set[str] = set()
-        self.create_subscription(JointState, topo.JOINT_STATES.name, self._on_state, topo.JOINT_STATES.qos_for(mode))
-        self.create_subscription(DiagnosticArray, topo.DIAGNOSTICS.name, self._on_diag, topo.DIAGNOSTICS.qos_for(mode))
+        self.create_subscription(Clock, topo.CLOCK_TOPIC.name, self._on_clock, topo.CLOCK_TOPIC.qos)
+        # Serialized, and decoded only when read: the status line needs the newest one, once a second.
+        self._last_diag: bytes | None = None
+        self._decoded: bytes | None = None
+        self.create_subscription(DiagnosticArray, topo.DIAGNOSTICS.name, self._on_diag, topo.DIAGNOSTICS.qos_for(mode),
+                                 raw=True)  # fmt: skip
         if record is not None:
             # Serialized subscriptions: a callback only appends bytes, decoded after the run.
             def keep(key: str):  # noqa: ANN202
@@ -48,17 +61,34 @@ class Monitor(Node):
                 msg_type = message_class(topic.type)
                 self.types[key] = msg_type
                 self.recorded.add(topic.name)
-                self.create_subscription(msg_type, topic.name, keep(key), topic.qos_for(mode), raw=True)
+                self.create_subscription(msg_type, topic.name, keep(key), _recording_qos(topic, mode), raw=True)
 
-    def _on_state(self, msg: JointState) -> None:
-        self.sim_time = max(self.sim_time, m.from_stamp(msg.header.stamp) * 1e-9)
+    @property
+    def answered_time(self) -> float:
+        """The newest sample the controller has answered (s)."""
+        self._read_diag()
+        return self._answered
 
-    def _on_diag(self, msg: DiagnosticArray) -> None:
-        self.answered_time = max(self.answered_time, m.from_stamp(msg.header.stamp) * 1e-9)
+    def _on_clock(self, msg: Clock) -> None:
+        self.sim_time = max(self.sim_time, m.from_stamp(msg.clock) * 1e-9)
+
+    def _on_diag(self, raw: bytes) -> None:
+        self._last_diag = raw
+        self.samples += 1
+
+    def _read_diag(self) -> None:
+        """Decode the newest controller diagnostics into the answered time, diag and fallbacks."""
+        raw = self._last_diag  # set by the spinning thread
+        if raw is None or raw is self._decoded:
+            return
+        self._decoded = raw
+        from rclpy.serialization import deserialize_message
+
+        msg = deserialize_message(raw, DiagnosticArray)
+        self._answered = max(self._answered, m.from_stamp(msg.header.stamp) * 1e-9)
         for st in msg.status:
             self.diag = {kv.key: kv.value for kv in st.values}
-            self.samples += 1
-            self.fallbacks += self.diag.get("fallback") == "True"
+            self.fallbacks = int(self.diag.get("fallbacks", self.fallbacks))
 
     def matched(self, nodes: set[str]) -> bool:
         """Are the monitor's subscriptions matched to every topic that ``nodes`` publish, and,
@@ -80,6 +110,7 @@ class Monitor(Node):
         return not self.missing()
 
     def status_line(self) -> str:
+        self._read_diag()
         d = self.diag
 
         def num(key: str, scale: float = 1.0, fmt: str = ".3f") -> str:

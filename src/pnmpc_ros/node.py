@@ -11,7 +11,12 @@ import signal
 import sys
 import threading
 
-from . import ensure_ros_environment
+# One BLAS thread per node: the suite's matrices are small, and idle BLAS threads that spin on
+# two cores steal the time of the node that is computing.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+from . import ensure_ros_environment  # noqa: E402
 
 ensure_ros_environment()
 
@@ -48,10 +53,12 @@ def main(argv: list[str] | None = None) -> int:
         # The events executor dispatches a ready message in ~20 us; the single-threaded one
         # rebuilds its wait set for every callback (~100-300 us with a suite node's entities).
         # spin_once in a loop: its spin() did not fire steady timers here.
+        node.apply_realtime_priority()
         executor = EventsExecutor()
         executor.add_node(node)
         while rclpy.ok() and not stop.is_set():
-            executor.spin_once(timeout_sec=0.05)
+            executor.spin_once(timeout_sec=node.spin_timeout())
+            node.poll()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:

@@ -12,6 +12,7 @@ Run one node: ``python -m pnmpc_ros.node NAME --ros-args --params-file config/su
 from __future__ import annotations
 
 import dataclasses
+import os
 import time
 from collections import OrderedDict, deque
 from pathlib import Path
@@ -113,9 +114,15 @@ class SuiteNode(Node):
             ("mode", "lockstep", "lockstep (deterministic) or realtime"),
         ):
             self.declare_parameter(pname, default, ParameterDescriptor(description=text, read_only=True))
+        self.declare_parameter("realtime_priority", 0, ParameterDescriptor(
+            description="realtime mode: SCHED_FIFO priority of the node's threads, 1-99 (0: the normal scheduler)",
+            read_only=True))  # fmt: skip
         self.mode = self.get_parameter("mode").value
         if self.mode not in ("lockstep", "realtime"):
             raise PnmpcError(f"parameter mode: must be lockstep or realtime, got {self.mode!r}")
+        self.priority = self.get_parameter("realtime_priority").value
+        if not isinstance(self.priority, int) or not 0 <= self.priority <= 99:
+            raise PnmpcError(f"parameter realtime_priority: must be an integer 0-99, got {self.priority!r}")
         self.model = RobotModel.from_yaml(Path(self.get_parameter("robot_config").value))
         self.layout = self.model.layout
         self.ctl_settings = load_controller_settings(Path(self.get_parameter("controller_config").value))
@@ -128,6 +135,25 @@ class SuiteNode(Node):
         self._counted: dict[str, CountingPublisher] = {}
         self._p_status = self.create_publisher(DiagnosticArray, topo.NODE_STATUS.name, topo.NODE_STATUS.qos)
         self.create_timer(topo.NODE_STATUS_PERIOD_S, self.publish_status, clock=WALL)
+
+    def apply_realtime_priority(self) -> None:
+        """Realtime mode: put every thread of this process (DDS's included) under SCHED_FIFO.
+
+        As ros2_control's controller manager does, and with the same fallback: without the
+        privilege the node warns and runs on the normal scheduler. Threads started later
+        inherit the policy.
+        """
+        if self.mode != "realtime" or self.priority == 0:
+            return
+        param = os.sched_param(self.priority)
+        try:
+            for tid in os.listdir("/proc/self/task"):
+                os.sched_setscheduler(int(tid), os.SCHED_FIFO, param)
+        except (OSError, AttributeError) as exc:
+            self.get_logger().warning(f"realtime_priority {self.priority}: SCHED_FIFO refused ({exc}); "
+                                      "running on the normal scheduler")  # fmt: skip
+            return
+        self.get_logger().info(f"SCHED_FIFO priority {self.priority}")
 
     def next_sample(self, trigger: StampedStore) -> int | None:
         """The newest sample's stamp if it has not been handled yet.
@@ -214,6 +240,13 @@ class SuiteNode(Node):
 
         return self.create_subscription(msg_type, topic.name, on_message, topic.qos_for(self.mode))
 
+    def spin_timeout(self) -> float:
+        """How long the spin loop may wait for work before calling :meth:`poll`."""
+        return TICK_S
+
+    def poll(self) -> None:
+        """Work due on the wall clock, run by the spin loop between waits (the plant's ticks)."""
+
     def start_stepping(self) -> None:
         """Besides after every arrival, run ``_step`` at least every TICK_S."""
         self.create_timer(TICK_S, self._step, clock=WALL)
@@ -238,6 +271,12 @@ class PlantSimulator(SuiteNode):
         self.declare_parameter("wait_for_node", "", ParameterDescriptor(
             description="publish the first sample only once this node (a recorder) subscribes to every plant topic",
             read_only=True))  # fmt: skip
+        self.declare_parameter("clock_every", 10, ParameterDescriptor(
+            description="publish /clock every this many samples (and at the first and the last); "
+                        "every message wakes every node that uses sim time", read_only=True))  # fmt: skip
+        self.clock_every = self.get_parameter("clock_every").value
+        if not isinstance(self.clock_every, int) or self.clock_every < 1:
+            raise PnmpcError(f"parameter clock_every: must be an integer >= 1, got {self.clock_every!r}")
         self.wait_for = int(self.get_parameter("wait_for_subscribers").value)
         self.wait_for_node = str(self.get_parameter("wait_for_node").value)
         self.duration = float(self.get_parameter("duration_s").value)
@@ -266,14 +305,14 @@ class PlantSimulator(SuiteNode):
         self.latencies_ms: deque[float] = deque(maxlen=100_000)
         self.create_subscription(JointState, topo.COMMAND.name, self._store_command, topo.COMMAND.qos_for(self.mode))
         self.k = 0  # sample index
-        self.counts = {"received": 0, "rejected": 0, "late": 0, "steps": 0}
+        self.counts = {"received": 0, "rejected": 0, "late": 0, "steps": 0, "overruns": 0}
         self.last_reject = ""
         self.tau = np.zeros(self.layout.n_v)
         self._sent_at = -1.0
         self.done = False
-        if self.mode == "realtime":
-            self.create_timer(self.Ts, self._step, clock=WALL)
-        else:
+        self._ahead = False  # realtime: the next sample is integrated, waiting for its tick
+        self._next_tick = 0.0  # realtime: monotonic time of the next tick, once started
+        if self.mode == "lockstep":
             self.start_stepping()
         self.create_timer(1.0, self._housekeeping, clock=WALL)
 
@@ -286,21 +325,30 @@ class PlantSimulator(SuiteNode):
         self._arrivals.append((m.from_stamp(msg.header.stamp), time.monotonic()))
         if self.mode == "lockstep":
             self._step()
+        else:
+            self._integrate_ahead()
 
-    def _publish_sample(self) -> None:
+    def _publish_sample(self, sampled_at: float | None = None) -> None:
+        """The sensors of the current sample; the state topics first (the loop waits on them).
+
+        ``sampled_at`` is the wall time the sample stands for (realtime: its tick); latency
+        is counted from it.
+        """
         ns = self.ns
         meas = self.plant.measure()
         q, v = meas.q(), meas.v()
-        self.p_clock.publish(Clock(clock=m.to_stamp(ns)))
+        now = time.monotonic()
+        self._sent_wall.setdefault(ns, now if sampled_at is None else sampled_at)
+        while len(self._sent_wall) > HISTORY:
+            self._sent_wall.popitem(last=False)
         self.p_js.publish(m.joint_state_msg(self.layout, ns, q[7:], v[6:], self.plant.applied_tau[6:]))
         self.p_odom.publish(m.odom_msg(ns, q[:7], v[:6]))
+        if self.k % self.clock_every == 0 or self._sent_at < 0 or self.done:
+            self.p_clock.publish(Clock(clock=m.to_stamp(ns)))
         for i, p in enumerate(self.p_ee):
             p.publish(m.pose_msg(ns, topo.WORLD_FRAME, meas.ee_position[i], meas.ee_quaternion[i]))
         self.p_contact.publish(m.wrench_msg(ns, meas.contact_force))
-        self._sent_at = time.monotonic()
-        self._sent_wall.setdefault(ns, self._sent_at)
-        while len(self._sent_wall) > HISTORY:
-            self._sent_wall.popitem(last=False)
+        self._sent_at = now
 
     def _take_command(self) -> int | None:
         """Validate every pending command; the stamp of the last valid one, or None."""
@@ -325,7 +373,8 @@ class PlantSimulator(SuiteNode):
             stamp = m.from_stamp(msg.header.stamp)
         return stamp
 
-    def _advance(self) -> None:
+    def _advance(self) -> bool:
+        """Integrate one sample under the held command; False if the plant diverged."""
         self.plant.set_command(self.tau)
         try:
             self.plant.step(self.n_sub)
@@ -334,36 +383,93 @@ class PlantSimulator(SuiteNode):
             self.counts["diverged"] = 1
             self.get_logger().error(f"{exc}; the plant stops")
             self._housekeeping()
-            return
+            return False
         self.k += 1
         self.counts["steps"] += 1
-        self._publish_sample()
         if self.duration and self.ns >= m.stamp_ns(self.duration):
             self.done = True
             self.get_logger().info(f"reached t = {self.duration} s after {self.k} samples")
+        return True
 
-    def _step(self) -> None:
-        if self.done:
-            # Keep showing the final sample, so that a late joiner (the start script's monitor)
-            # still learns that the run reached its end.
-            if not self.counts.get("diverged") and time.monotonic() - self._sent_at > RESEND_S:
-                self._publish_sample()
-            return
+    def _started(self) -> bool:
+        """Publish the first sample once the readers asked for are there."""
         if self._sent_at < 0:
             if self.p_js.get_subscription_count() >= self.wait_for and (
                     not self.wait_for_node or subscribed_by(self, self.wait_for_node, self._counted)):
+                self._publish_sample(time.monotonic())
+            return False
+        return True
+
+    def _resend_final(self) -> None:
+        """Keep showing the final sample, so that a late joiner (the start script's monitor)
+        still learns that the run reached its end."""
+        if not self.counts.get("diverged") and not self._ahead and time.monotonic() - self._sent_at > RESEND_S:
+            self._publish_sample()
+
+    def _step(self) -> None:
+        """Lockstep: advance when the command answering the current sample has arrived."""
+        if self.done:
+            self._resend_final()
+            return
+        if not self._started():
+            return
+        if self._take_command() == self.ns:
+            if self._advance():
                 self._publish_sample()
-            return
-        stamp = self._take_command()
-        if self.mode == "realtime":
-            if stamp != self.ns:
-                self.counts["late"] += 1
-            self._advance()
-            return
-        if stamp == self.ns:
-            self._advance()
         elif time.monotonic() - self._sent_at > RESEND_S:
             self._publish_sample()  # nobody answered: a subscriber may have joined late
+
+    def _integrate_ahead(self) -> None:
+        """Realtime: the command answering the current sample is in, so integrate to the next one now.
+
+        The state at tick k + 1 depends only on the state at k and the command held over the
+        sample, so it can be computed as soon as that command arrives; it is published at the
+        tick itself, as a sensor would sample it. The plant's own computation then stays off
+        the loop's critical path.
+        """
+        if self.done or self._ahead or self._sent_at < 0:
+            return
+        if self._take_command() == self.ns:
+            self._ahead = self._advance()
+
+    def spin_timeout(self) -> float:
+        """Realtime: the spin loop waits no longer than to the next tick.
+
+        The ticks come from the loop's own wait, not from an executor timer: a timer is handled
+        on a thread of its own and costs a second thread wake-up per tick.
+        """
+        if self.mode != "realtime":
+            return super().spin_timeout()
+        return min(TICK_S, max(0.0, self._next_tick - time.monotonic()))
+
+    def poll(self) -> None:
+        if self.mode != "realtime":
+            return
+        now = time.monotonic()
+        if now < self._next_tick:
+            return
+        if self._next_tick == 0.0:
+            self._next_tick = now
+        missed = int((now - self._next_tick) // self.Ts)  # whole ticks gone by: the plant fell behind
+        self.counts["overruns"] += missed
+        self._next_tick += (missed + 1) * self.Ts  # on the grid; missed ticks are skipped, not caught up
+        self._tick(now)
+
+    def _tick(self, tick: float) -> None:
+        """Realtime: at every tick of the wall clock, publish the next sample, whatever arrived."""
+        if not self._started():
+            return
+        if self._ahead:
+            self._ahead = False
+            self._publish_sample(tick)
+            return
+        if self.done:
+            self._resend_final()
+            return
+        if self._take_command() != self.ns:
+            self.counts["late"] += 1  # the command for this sample is not in: hold the last one
+        if self._advance():
+            self._publish_sample(tick)
 
     def _housekeeping(self) -> None:
         level = 1 if self.counts["rejected"] else 0
@@ -371,13 +477,19 @@ class PlantSimulator(SuiteNode):
         vals = list(self.counts.items()) + [
             ("last_rejection", self.last_reject), ("t", self.ns * 1e-9),
             ("latency_median_ms", float(np.median(lat))), ("latency_p99_ms", float(np.percentile(lat, 99))),
+            ("latency_p999_ms", float(np.percentile(lat, 99.9))), ("latency_max_ms", float(lat.max())),
             ("latency_samples", len(self.latencies_ms)), ("mode", self.mode),
         ]  # fmt: skip
         self.p_diag.publish(m.diagnostics_msg(self.ns, "plant_simulator", level, "commands", vals))
 
 
 class ProcessModelNode(SuiteNode):
-    """Fig. 2B: the nominal model driven by the plant's input; publishes y_m and d = y - y_m."""
+    """Fig. 2B: the nominal model driven by the plant's input; publishes y_m and d = y - y_m.
+
+    y_m(k+1) goes out as soon as the command of sample k is in, a sample ahead of the
+    measurement it predicts: the controller forms d(k+1) itself from it and never waits on
+    this node after a measurement. d(k) follows here once y(k) arrives, for everyone else.
+    """
 
     def __init__(self) -> None:
         super().__init__(topo.PROCESS)
@@ -387,33 +499,70 @@ class ProcessModelNode(SuiteNode):
         self.p_out = self.pub(topo.MODEL_OUTPUT, JointState)
         self.p_bias = self.pub(topo.BIAS, JointState)
         self.process = ProcessModel(self.model, self.Ts)
-        self.prev: tuple[int, np.ndarray, np.ndarray] | None = None
+        self.y_m: OrderedDict[int, tuple[np.ndarray, JointState]] = OrderedDict()  # by the stamp predicted
+        self.predicted_ns = -1  # the newest sample whose successor has been predicted
+        self.tau = np.zeros(self.layout.n_v)  # the last valid command
         self.start_stepping()
 
     def _step(self) -> None:
-        state = self.next_state()
-        if state is None:
+        self._predict()
+        self._compare()
+
+    def _predict(self) -> None:
+        """y_m(k+1) from the state and the command of sample k, as soon as both are in."""
+        ready = [k for k in self.js.stamps_newest_first() if k > self.predicted_ns and self.odom.get(k) is not None]
+        if not ready:
             return
-        ns, q, v = state
-        d = y_m = None
-        if self.prev is not None and self.prev[0] == ns - self.Ts_ns:
+        if self.mode == "lockstep":  # every sample, in order
+            k = ready[-1]
+            if self.cmd.get(k) is not None:
+                self._publish_prediction(k, self.cmd.get(k))
+            return
+        k = next((k for k in ready if self.cmd.get(k) is not None), None)
+        if k is not None:
+            self._publish_prediction(k, self.cmd.get(k))
+
+    def _publish_prediction(self, k: int, cmd: JointState | None) -> None:
+        q, v = m.state_from_msgs(self.layout, self.js.get(k), self.odom.get(k))
+        try:
+            tau = self.tau if cmd is None else m.parse_command(self.layout, cmd)
+        except m.MessageError:
+            tau = self.tau  # the plant rejects it too, and holds the last valid command
+        self.tau = tau
+        y_m = self.process.output(*self.process.predict(q, v, tau))
+        n, ns = self.layout.n_task, k + self.Ts_ns
+        msg = m.task_vector_msg(self.layout, ns, y_m[:n], y_m[n:])
+        self.y_m[ns] = (y_m, msg)
+        while len(self.y_m) > HISTORY:
+            self.y_m.popitem(last=False)
+        self.predicted_ns = max(self.predicted_ns, k)
+        self.p_out.publish(msg)
+
+    def _compare(self) -> None:
+        """d(k) = y(k) - y_m(k) once y(k) is in; empty when no sample came before it."""
+        ns = self.newest_complete(self.js, self.odom)
+        if ns is None:
+            return
+        prev = ns - self.Ts_ns
+        has_prev = self.js.get(prev) is not None and self.odom.get(prev) is not None
+        if ns not in self.y_m and has_prev:
             if self.mode == "lockstep":
-                cmd = self.cmd.get(self.prev[0])
-                if cmd is None:
-                    return  # the command that drove the plant here has not arrived yet
-            else:  # realtime: the plant applied the newest command it had, possibly an older one
-                cmd = self.cmd.at_or_before(self.prev[0])
-                if cmd is None:
-                    cmd = m.command_msg(self.layout, 0, np.zeros(self.layout.n_v))
-            tau = m.parse_command(self.layout, cmd)
-            q_m, v_m = self.process.predict(self.prev[1], self.prev[2], tau)
-            y_m = self.process.output(q_m, v_m)
-            d = bias(self.model, self.process.output(q, v), y_m)
+                return  # y_m(k) waits for the command of sample k - 1
+            # Realtime: that command missed its deadline, so the plant held the newest one before.
+            self._publish_prediction(prev, self.cmd.at_or_before(prev - 1))
+        q, v = m.state_from_msgs(self.layout, self.js.get(ns), self.odom.get(ns))
         n = self.layout.n_task
-        out = m.task_vector_msg(self.layout, ns, None if y_m is None else y_m[:n], None if y_m is None else y_m[n:])
-        b = m.task_vector_msg(self.layout, ns, None if d is None else d[:n], None if d is None else d[n:])
-        self.publish_outputs(ns, [(self.p_out, out), (self.p_bias, b)])
-        self.prev = (ns, q, v)
+        if ns in self.y_m:
+            y_m, out = self.y_m[ns]
+            d = bias(self.model, self.process.output(q, v), y_m)
+            b = m.task_vector_msg(self.layout, ns, d[:n], d[n:])
+            self.p_bias.publish(b)
+        else:  # the first sample: nothing predicted it
+            out, b = m.task_vector_msg(self.layout, ns, None, None), m.task_vector_msg(self.layout, ns, None, None)
+            self.p_out.publish(out)
+            self.p_bias.publish(b)
+        self._outputs = [(self.p_out, out), (self.p_bias, b)]  # what a re-sent sample re-sends
+        self.done_ns = ns
 
 
 class KinematicsNode(SuiteNode):
@@ -470,17 +619,29 @@ class KinematicsNode(SuiteNode):
 
 
 class SampledReference:
-    """The reference as received: the points of the newest reference message."""
+    """The reference as received: the points of one reference message, one per sample from its stamp.
 
-    def __init__(self, mu: np.ndarray, mud: np.ndarray, mudd: np.ndarray) -> None:
+    A window stamped before the current sample (realtime, when the newest has not arrived)
+    is read from the right offset, not from its first point.
+    """
+
+    def __init__(self, start_ns: int, Ts_ns: int, mu: np.ndarray, mud: np.ndarray, mudd: np.ndarray) -> None:
+        self.start_ns, self.Ts_ns = start_ns, Ts_ns
         self.arrays = (mu, mud, mudd)
 
     def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        n = len(np.atleast_1d(t))
+        t = np.atleast_1d(t)
+        i0 = int(round((m.stamp_ns(float(t[0])) - self.start_ns) / self.Ts_ns))
+        i1 = i0 + len(t)
         mu, mud, mudd = self.arrays
-        if n > len(mu):
-            raise PnmpcError(f"reference has {len(mu)} points, the horizon needs {n}")
-        return mu[:n], mud[:n], mudd[:n]
+        if i0 < 0 or i1 > len(mu):
+            raise PnmpcError(f"reference has {len(mu)} points from t = {self.start_ns * 1e-9} s; "
+                             f"the horizon needs points {i0} to {i1 - 1}")  # fmt: skip
+        return mu[i0:i1], mud[i0:i1], mudd[i0:i1]
+
+    def covers(self, ns: int, points: int) -> bool:
+        i0 = (ns - self.start_ns) // self.Ts_ns
+        return 0 <= i0 and i0 + points <= len(self.arrays[0])
 
 
 class ControllerNode(SuiteNode):
@@ -514,13 +675,31 @@ class ControllerNode(SuiteNode):
             self.settings.reference, self.layout, initial_task_pose(self.model)))  # fmt: skip
         self.add_on_set_parameters_callback(self._on_parameters)
         self.subscribe_state()
-        self.bias_store, self.ref_store = StampedStore(), StampedStore()
-        self.sub(topo.BIAS, JointState, self.bias_store)
+        self.ym_store, self.ref_store = StampedStore(), StampedStore()
+        self.sub(topo.MODEL_OUTPUT, JointState, self.ym_store)
         self.sub(topo.REFERENCE_TOPIC, JointTrajectory, self.ref_store)
+        self._windows: OrderedDict[int, SampledReference] = OrderedDict()  # parsed once, by start stamp
+        self.fallbacks = 0
+        self.bias_held = 0  # realtime: samples whose y_m was not in, so the bias estimate was held
+        self.reference_short = 0  # realtime: samples skipped because no reference window covered them
         self.p_cmd = self.pub(topo.COMMAND, JointState)
         self.p_diag = self.pub(topo.DIAGNOSTICS, DiagnosticArray)
         self._new_weights: WeightSettings | None = None
         self.start_stepping()
+
+    def _reference_for(self, ns: int) -> SampledReference | None:
+        """The newest window that holds this sample's whole horizon."""
+        for start in self.ref_store.stamps_newest_first():
+            if start > ns:
+                continue
+            if start not in self._windows:
+                self._windows[start] = SampledReference(start, self.Ts_ns,
+                                                        *m.parse_reference(self.layout, self.ref_store.get(start)))  # fmt: skip
+                while len(self._windows) > 4:
+                    self._windows.popitem(last=False)
+            window = self._windows[start]
+            return window if window.covers(ns, self.settings.horizon + 1) else None
+        return None
 
     def _on_parameters(self, params: list[Parameter]) -> SetParametersResult:
         values = {n.split(".")[1]: float(self.get_parameter(n).value) for n in self.WEIGHTS}
@@ -535,69 +714,109 @@ class ControllerNode(SuiteNode):
         return SetParametersResult(successful=True)
 
     def _step(self) -> None:
-        if self.mode == "lockstep":  # exact: this sample's bias and reference
-            state = self.next_state(self.bias_store, self.ref_store)
+        if self.mode == "lockstep":  # exact: this sample's model output and reference
+            state = self.next_state(self.ym_store)
             if state is None:
                 return
             ns, q, v = state
-            b, ref = self.bias_store.get(ns), self.ref_store.get(ns)
-        else:  # realtime: answer the newest state at once, with the newest bias and reference in
+            reference = self._reference_for(ns)
+            if reference is None:
+                return  # its window is on the way
+            ym_msg = self.ym_store.get(ns)
+        else:  # realtime: answer the newest state at once, with what is in
             state = self.next_state()
             if state is None:
                 return
             ns, q, v = state
-            b, ref = self.bias_store.at_or_before(ns), self.ref_store.at_or_before(ns)
-            if b is None or ref is None:
+            reference = self._reference_for(ns)
+            if reference is None:
+                self.reference_short += 1  # no window covers this sample: the plant holds its command
                 return
+            ym_msg = self.ym_store.get(ns)
+            if ym_msg is None:
+                self.bias_held += 1
         if self._new_weights is not None:
             self.controller.set_weights(self._new_weights)
             self._new_weights = None
-        d = m.parse_task_vector(self.layout, b)
-        self.controller.reference = SampledReference(*m.parse_reference(self.layout, ref))
-        out = self.controller.step(ns * 1e-9, q, v, d)
+        y_m = None if ym_msg is None else m.parse_task_vector(self.layout, ym_msg)
+        self.controller.reference = reference
+        out = self.controller.step(ns * 1e-9, q, v, y_m=y_m)
+        # The command first, on its own: the plant is waiting for it, nobody is for the diagnostics.
+        cmd = m.command_msg(self.layout, ns, out.tau)
+        self.p_cmd.publish(cmd)
         dg = out.diagnostics
+        self.fallbacks += bool(dg.fallback)
         pos = self.layout.ee_position_slice(self.layout.arm_index(self.settings.reference.arm))
         vals = [("V", dg.V), ("supply_rate", dg.supply_rate), ("passivity_margin", dg.passivity_margin),
                 ("passivity_scale", dg.passivity_scale), ("constraint_imposed", dg.constraint_imposed),
                 ("status", dg.status), ("iterations", dg.iterations), ("solve_time_ms", 1e3 * dg.solve_time_s),
                 ("step_time_ms", 1e3 * dg.step_time_s), ("fallback", dg.fallback),
-                ("fallback_reason", dg.fallback_reason), ("position_error_m", float(np.linalg.norm(out.e[pos])))]  # fmt: skip
+                ("fallback_reason", dg.fallback_reason), ("position_error_m", float(np.linalg.norm(out.e[pos]))),
+                ("fallbacks", self.fallbacks), ("bias_held", self.bias_held),
+                ("reference_short", self.reference_short)]  # fmt: skip
         diag = m.diagnostics_msg(ns, "pnmpc_controller", 1 if dg.fallback else 0, dg.status, vals)
-        self.publish_outputs(ns, [(self.p_cmd, m.command_msg(self.layout, ns, out.tau)), (self.p_diag, diag)])
+        self.p_diag.publish(diag)
+        self._outputs = [(self.p_cmd, cmd), (self.p_diag, diag)]
+        self.done_ns = ns
 
 
 class ReferenceGenerator(SuiteNode):
-    """Eq 23 (or hold, step), published at each sample for the horizon ahead."""
+    """Eq 23 (or hold, step), sent ahead of time as windows of one point per sample.
+
+    A window goes out every ``window_every`` samples, a block ahead of its first sample, and
+    holds ``lookahead`` points: enough for the controller's horizon from any sample of its
+    block, and (by default) for one more block in case the next window is late. The node
+    follows /clock, so it costs the loop nothing per sample.
+    """
 
     def __init__(self) -> None:
         super().__init__(topo.REFERENCE)
-        self.declare_parameter("lookahead", self.ctl_settings.horizon + 1, ParameterDescriptor(
-            description="points per reference message (at least the controller's horizon + 1)", read_only=True))  # fmt: skip
-        self.lookahead = int(self.get_parameter("lookahead").value)
-        if self.lookahead < 2:
-            raise PnmpcError(f"parameter lookahead: must be >= 2, got {self.lookahead}")
+        Np = self.ctl_settings.horizon
+        self.declare_parameter("window_every", 10, ParameterDescriptor(
+            description="samples between two reference windows", read_only=True))  # fmt: skip
+        self.every = self.get_parameter("window_every").value
+        if not isinstance(self.every, int) or self.every < 1:
+            raise PnmpcError(f"parameter window_every: must be an integer >= 1, got {self.every!r}")
+        self.declare_parameter("lookahead", 2 * self.every + Np + 1, ParameterDescriptor(
+            description="points per window: at least window_every + horizon + 1", read_only=True))  # fmt: skip
+        self.lookahead = self.get_parameter("lookahead").value
+        if not isinstance(self.lookahead, int) or self.lookahead < self.every + Np + 1:
+            raise PnmpcError(f"parameter lookahead: must be an integer >= window_every + horizon + 1 = "
+                             f"{self.every + Np + 1}, got {self.lookahead!r}")  # fmt: skip
         self.reference = make_reference(self.ctl_settings.reference, self.layout, initial_task_pose(self.model))
-        self.js = StampedStore()
-        self.sub(topo.JOINT_STATES, JointState, self.js)
+        self.clock = StampedStore()
+        self.create_subscription(Clock, topo.CLOCK_TOPIC.name, self._on_clock, topo.CLOCK_TOPIC.qos)
         self.p_ref = self.pub(topo.REFERENCE_TOPIC, JointTrajectory)
-        self.start_stepping()
+        self.next_start = 0  # stamp of the next window to send
+        self.last_clock = -1
+        self.gap = 0  # the interval between the last two /clock messages
 
-    def _window(self, ns: int) -> Any:
-        t = ns * 1e-9 + self.Ts * np.arange(self.lookahead)
+    def _on_clock(self, msg: Clock) -> None:
+        ns = m.from_stamp(msg.clock)
+        if ns < self.last_clock:  # time went back (a replay looped): start again from there
+            self.next_start = ns - ns % (self.every * self.Ts_ns)
+        elif self.last_clock >= 0:
+            self.gap = max(self.gap, ns - self.last_clock)
+        self.last_clock = ns
+        self._step()
+
+    def window(self, start_ns: int) -> JointTrajectory:
+        # Times from integer stamps: a sample's point is the same float whichever window holds it.
+        t = (start_ns + self.Ts_ns * np.arange(self.lookahead)) * 1e-9
         mu, mud, mudd = self.reference.sample(t)
-        return m.reference_msg(self.layout, ns, self.Ts_ns, mu, mud, mudd)
+        return m.reference_msg(self.layout, start_ns, self.Ts_ns, mu, mud, mudd)
 
     def _step(self) -> None:
-        """Publish one sample ahead: the window for k + 1 when sample k is measured.
-
-        The controller then finds its reference waiting; at the first sample both windows go out.
-        """
-        ns = self.next_sample(self.js)
-        if ns is None:
-            return
-        outputs = [(self.p_ref, self._window(ns))] if self.done_ns < 0 or ns == 0 else []
-        outputs.append((self.p_ref, self._window(ns + self.Ts_ns)))
-        self.publish_outputs(ns, outputs)
+        """Every window whose block starts within a block (and one /clock interval) of now."""
+        block = self.every * self.Ts_ns
+        if self.next_start == 0 and self.last_clock > 0:  # joined late: the block now under way first
+            self.next_start = self.last_clock - self.last_clock % block
+        while self.last_clock >= 0 and self.next_start <= self.last_clock + block + self.gap:
+            msg = self.window(self.next_start)
+            self.p_ref.publish(msg)
+            self._outputs = [(self.p_ref, msg)]
+            self.done_ns = self.next_start
+            self.next_start += block
 
 
 NODE_CLASSES: dict[str, type[SuiteNode]] = {

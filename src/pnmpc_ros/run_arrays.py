@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import bisect
+
 from typing import Any
 
 import numpy as np
@@ -32,8 +34,22 @@ def run_arrays(model: RobotModel, msgs: dict[str, list[Any]], arm: str) -> tuple
             rec[key].setdefault(m.from_stamp(msg.header.stamp), msg)
     rec["diag"] = {k: {kv.key: kv.value for kv in msg.status[0].values} for k, msg in rec.get("diag", {}).items()}
     stamps = sorted(rec.get("js", {}))
-    need = ("odom", "ee", "contact", "ref", "cmd", "diag")
-    full = [ns for ns in stamps if all(ns in rec.get(k, {}) for k in need)]
+    # The reference comes as windows, one point per sample from each window's stamp.
+    windows = {start: m.parse_reference(lay, msg) for start, msg in rec.get("ref", {}).items()}
+    starts = sorted(windows)
+    Ts_ns = stamps[1] - stamps[0] if len(stamps) > 1 else 1
+
+    def ref_point(ns: int) -> tuple[np.ndarray, np.ndarray] | None:
+        i = bisect.bisect_right(starts, ns) - 1
+        if i < 0:
+            return None
+        mu, mud, _ = windows[starts[i]]
+        j, rem = divmod(ns - starts[i], Ts_ns)
+        return (mu[j], mud[j]) if rem == 0 and j < len(mu) else None
+
+    refs = {ns: ref_point(ns) for ns in stamps}
+    need = ("odom", "ee", "contact", "cmd", "diag")
+    full = [ns for ns in stamps if refs[ns] is not None and all(ns in rec.get(k, {}) for k in need)]
     pos = lay.ee_position_slice(lay.arm_index(arm))
     out: dict[str, list[Any]] = {k: [] for k in ("t", "q", "v", "tau", "contact_force", "ee_position",
                                                  "ee_reference", "ee_velocity_reference", "fallback",
@@ -41,7 +57,7 @@ def run_arrays(model: RobotModel, msgs: dict[str, list[Any]], arm: str) -> tuple
                                                  *DIAG_FLOATS)}  # fmt: skip
     for ns in full:
         q, v = m.state_from_msgs(lay, rec["js"][ns], rec["odom"][ns])
-        mu, mud, _ = m.parse_reference(lay, rec["ref"][ns])
+        mu_r, mud_r = refs[ns]
         p = rec["ee"][ns].pose.position
         f = rec["contact"][ns].wrench.force
         d = rec["diag"][ns]
@@ -51,8 +67,8 @@ def run_arrays(model: RobotModel, msgs: dict[str, list[Any]], arm: str) -> tuple
         out["tau"].append(m.parse_command(lay, rec["cmd"][ns]))
         out["contact_force"].append([f.x, f.y, f.z])
         out["ee_position"].append([p.x, p.y, p.z])
-        out["ee_reference"].append(mu[0, pos])
-        out["ee_velocity_reference"].append(mud[0, pos])
+        out["ee_reference"].append(mu_r[pos])
+        out["ee_velocity_reference"].append(mud_r[pos])
         out["fallback"].append(d.get("fallback") == "True")
         out["constraint_imposed"].append(d.get("constraint_imposed") == "True")
         out["solve_time_s"].append(float(d.get("solve_time_ms", "nan")) * 1e-3)

@@ -65,10 +65,10 @@ def _node_command(name: str, args: argparse.Namespace) -> list[str]:
     # Node-qualified: a node's own section in the params file outranks a plain -p.
     if name == PLANT:
         cmd += ["-p", f"{PLANT}:duration_s:={float(args.duration)}"]
-        # Start the loop once every suite node that reads the samples, and this script's monitor
-        # (one subscription, two when recording), is matched: nobody misses the first samples.
+        # Start the loop once every suite node that reads the samples, this script's monitor when
+        # it records (--out) and the recorder are matched: nobody misses the first samples.
         readers = len(topo.JOINT_STATES.subscribers) if set(args.nodes) != {PLANT} else 0
-        cmd += ["-p", f"{PLANT}:wait_for_subscribers:={readers + (2 if args.out else 1) + bool(args.record)}"]
+        cmd += ["-p", f"{PLANT}:wait_for_subscribers:={readers + bool(args.out) + bool(args.record)}"]
         if args.record:
             cmd += ["-p", f"{PLANT}:wait_for_node:={topo.RECORDER}"]
     if name == topo.CONTROLLER and args.controller:
@@ -123,6 +123,10 @@ class Suite:
                 p.wait()
 
 
+def _interrupt(signum: int, _frame: object) -> None:
+    raise KeyboardInterrupt
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if not Path(args.params_file).is_file():
@@ -168,7 +172,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     from .graph import subscribed_by
     from .monitor import Monitor
 
-    rclpy.init()
+    from rclpy.signals import SignalHandlerOptions
+
+    # SIGTERM (a service manager, `timeout`, `kill`) stops the suite as Ctrl-C does; rclpy's own
+    # handlers would shut the context down under the monitor's thread and leave the nodes running.
+    rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
+    signal.signal(signal.SIGTERM, _interrupt)
+    signal.signal(signal.SIGHUP, _interrupt)
     # The monitor exists before the nodes do, so that the plant's first samples find it matched.
     monitor = Monitor(set(args.nodes), record, arm if record is not None else "left", mode=args.mode)
     # The plant starts last: when it publishes its first sample, every other local node (and, when

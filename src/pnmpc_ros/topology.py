@@ -63,23 +63,31 @@ SAMPLE = "every control sample (500 Hz)"
 COMMAND = Topic("/pnmpc/command", "sensor_msgs/msg/JointState", CONTROLLER, SAMPLE, RELIABLE,
                 "actuator command: effort of base_force_x..base_torque_z (base frame) and of every joint", subscribers=(PLANT, PROCESS))
 JOINT_STATES = Topic("/joint_states", "sensor_msgs/msg/JointState", PLANT, SAMPLE, RELIABLE,
-                     "joint encoders: angle, rate, applied torque", subscribers=(PROCESS, KINEMATICS, CONTROLLER, REFERENCE))
+                     "joint encoders: angle, rate, applied torque", subscribers=(PROCESS, KINEMATICS, CONTROLLER))
 BASE_ODOM = Topic("/base/odom", "nav_msgs/msg/Odometry", PLANT, SAMPLE, RELIABLE,
                   "star tracker and gyros: base pose (world) and twist (base frame)", subscribers=(PROCESS, KINEMATICS, CONTROLLER))
 CONTACT = Topic("/contact/wrench", "geometry_msgs/msg/WrenchStamped", PLANT, SAMPLE, RELIABLE,
                 "force of the payload on the sliding end effector (world)")
-CLOCK_TOPIC = Topic("/clock", "rosgraph_msgs/msg/Clock", PLANT, SAMPLE, CLOCK, "simulation time")
+CLOCK_TOPIC = Topic("/clock", "rosgraph_msgs/msg/Clock", PLANT, "every 10th sample (50 Hz), the first and the last",
+                    CLOCK, "simulation time (plant_simulator's clock_every sets the decimation)",
+                    subscribers=(REFERENCE,))  # and every node, through use_sim_time
 MODEL_OUTPUT = Topic("/process_model/output", "sensor_msgs/msg/JointState", PROCESS, SAMPLE, RELIABLE,
-                     "y_m = [mu; mudot] of the nominal model, per task coordinate (position = mu, velocity = mudot)")
+                     "y_m = [mu; mudot] of the nominal model, per task coordinate (position = mu, velocity = mudot), "
+                     "stamped with the sample it predicts and sent a sample ahead; empty at the first sample",
+                     subscribers=(CONTROLLER,))
 BIAS = Topic("/process_model/bias", "sensor_msgs/msg/JointState", PROCESS, SAMPLE, RELIABLE,
-             "d = y - y_m (eq 12), per task coordinate; empty at the first sample", subscribers=(CONTROLLER,))
+             "d = y - y_m (eq 12), per task coordinate; empty at the first sample (the controller forms the same d "
+             "from /process_model/output)")
 TASK_STATE = Topic("/task/state", "sensor_msgs/msg/JointState", KINEMATICS, SAMPLE, RELIABLE,
                    "mu (position) and mudot (velocity) per task coordinate")
 JACOBIAN = Topic("/task/jacobian", "std_msgs/msg/Float64MultiArray", KINEMATICS, SAMPLE, RELIABLE,
                  "J (rows task coordinates, columns nu), row-major, layout filled in")
 JDOT_V = Topic("/task/jdot_v", "std_msgs/msg/Float64MultiArray", KINEMATICS, SAMPLE, RELIABLE, "Jdot nu")
-REFERENCE_TOPIC = Topic("/reference/trajectory", "trajectory_msgs/msg/JointTrajectory", REFERENCE, SAMPLE, RELIABLE,
-                        "mu_r, mudot_r, mudd_r over the next horizon, one point per sample", subscribers=(CONTROLLER,))
+REFERENCE_TOPIC = Topic("/reference/trajectory", "trajectory_msgs/msg/JointTrajectory", REFERENCE,
+                        "every 10th sample, a block ahead", RELIABLE,
+                        "mu_r, mudot_r, mudd_r from the stamp on, one point per sample: a block and a horizon, "
+                        "and a spare block (reference_generator's window_every and lookahead)",
+                        subscribers=(CONTROLLER,))
 DIAGNOSTICS = Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", CONTROLLER, SAMPLE, RELIABLE,
                     "V, supply rate, passivity margin, solver status, iterations, solve time, fallback")
 PLANT_DIAGNOSTICS = Topic("/plant/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", PLANT, "1 Hz (wall)", RELIABLE,
