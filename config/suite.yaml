@@ -20,6 +20,7 @@ pnmpc_controller:
     weights.position: 1.0     # changeable while running (ros2 param set)
     weights.velocity: 10.0
     weights.input: 1.0e-4
+    # gains.omega, gains.zeta, gains.null_space_damping: from controller_config, changeable while running
 process_model:
   ros__parameters:
     realtime_priority: 60     # its y_m is the controller's bias: ahead of kinematics and the rest

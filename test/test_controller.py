@@ -164,6 +164,41 @@ def test_bad_bias_input_is_rejected(model: RobotModel) -> None:
         ctl.step(0.0, q, v, d=np.full(36, np.nan))
 
 
+def test_model_output_gives_the_same_step_as_the_bias_formed_from_it(model: RobotModel) -> None:
+    """step(y_m=...) forms d = y - y_m from its own task state: the same as passing that d."""
+    from pnmpc_core.process_model import ProcessModel, bias
+
+    q, v = _near_reference_state(model, np.random.default_rng(21))
+    y_m = ProcessModel(model, 0.002).output(*_near_reference_state(model, np.random.default_rng(22)))
+    pm = ProcessModel(model, 0.002)
+    d = bias(model, pm.output(q, v), y_m)
+    a, b = _controller(model), _controller(model)
+    for _ in range(3):  # the bias filter's state follows along too
+        ta, tb = a.step(0.0, q, v, d).tau, b.step(0.0, q, v, y_m=y_m).tau
+        np.testing.assert_allclose(tb, ta, rtol=0, atol=1e-12 * np.abs(ta).max())
+    with pytest.raises(PnmpcError, match="model output y_m must be 36 finite values"):
+        b.step(0.0, q, v, y_m=np.zeros(5))
+    with pytest.raises(PnmpcError, match="not both"):
+        b.step(0.0, q, v, d, y_m=y_m)
+
+
+def test_new_gains_act_from_the_next_step_as_if_configured_from_the_start(model: RobotModel) -> None:
+    from pnmpc_core.controller import GainSettings
+
+    g = GainSettings(omega=12.0, zeta=0.7, null_space_damping=5.0)
+    q, v = _near_reference_state(model, np.random.default_rng(23))
+    changed, fresh, old = _controller(model), _controller(model, gains=g), _controller(model)
+    before = changed.step(0.0, q, v).tau
+    changed.set_gains(g)
+    after, want = changed.step(0.0, q, v).tau, fresh.step(0.0, q, v).tau
+    np.testing.assert_allclose(after, want, rtol=0, atol=1e-9 * np.abs(want).max())
+    assert np.abs(after - before).max() > 1e-3 * np.abs(before).max()  # and the change did change it
+    np.testing.assert_allclose(old.step(0.0, q, v).tau, before, rtol=0, atol=1e-12 * np.abs(before).max())
+    tight = _controller(model, passivity=PassivitySettings(rho=0.1))  # the default gains admit it
+    with pytest.raises(PnmpcError, match="exclude the terminal law F_s itself"):
+        tight.set_gains(GainSettings(omega=1e-3, zeta=1e-3, null_space_damping=1.0))
+
+
 def test_controller_settings_errors_name_file_and_key(tmp_path, model: RobotModel) -> None:
     cases = [
         ({"horizon": 10, "blocking": [1, 3, 5]}, "blocking: block lengths [1, 3, 5] must be >= 1 and sum to horizon = 10"),

@@ -140,6 +140,17 @@ def test_clean_shutdown_leaves_no_process_behind(lockstep_run) -> None:
     assert lockstep_run["left_over"] == []
 
 
+def test_sigterm_stops_the_suite_cleanly_like_ctrl_c() -> None:
+    """`kill`, `timeout` or a service manager send SIGTERM: the nodes go too, and the exit is 0."""
+    domain = DOMAIN + 10
+    suite = _start(domain, "--duration", "0", "--quiet")
+    _wait_line(suite, "nodes up", 60)
+    assert len(_node_processes(domain)) == len(topo.NODES)
+    suite.send_signal(signal.SIGTERM)
+    assert suite.wait(timeout=30) == 0, suite.stderr.read() if suite.stderr else ""
+    assert _node_processes(domain) == []
+
+
 def test_plant_rejects_malformed_commands_and_never_integrates_them(tmp_path) -> None:
     domain = DOMAIN + 1
     out = tmp_path / "probe.json"
@@ -177,7 +188,7 @@ def test_a_killed_node_is_reported_and_the_rest_stopped(tmp_path) -> None:
     assert _node_processes(domain) == []
 
 
-def test_parameters_can_be_read_and_weights_changed_while_running(tmp_path) -> None:
+def test_parameters_can_be_read_and_weights_and_gains_changed_while_running(tmp_path) -> None:
     domain = DOMAIN + 3
     suite = _start(domain, "--nodes", topo.CONTROLLER, "--duration", "0", "--quiet")
     _wait_line(suite, "nodes up", 60)
@@ -194,6 +205,9 @@ def test_parameters_can_be_read_and_weights_changed_while_running(tmp_path) -> N
     assert not p["set"]["weights.velocity=-1.0"]["ok"] and "velocity" in p["set"]["weights.velocity=-1.0"]["reason"]
     assert not p["set"]["horizon=20"]["ok"]  # structural: read-only after start
     assert p["values"]["weights.velocity_after"] == 5.0
+    assert p["set"]["gains.omega=25.0"]["ok"] and p["values"]["gains.omega_after"] == 25.0
+    assert not p["set"]["gains.zeta=0.0"]["ok"] and "gains.zeta" in p["set"]["gains.zeta=0.0"]["reason"]
+    assert p["values"]["gains.zeta_after"] == 1.0  # a refused value leaves the old one
 
 
 @pytest.mark.parametrize("param, message", [

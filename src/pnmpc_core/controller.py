@@ -204,19 +204,9 @@ class PnmpcController:
         self.n = n
         q0, v0 = model.initial_state()
         td0 = task_dynamics(model, self.ws, q0, v0)
-        g = settings.gains
         self.Lambda0 = td0.Lambda
-        self.R = g.omega**2 * self.Lambda0
-        self.K_d = 2.0 * g.zeta * g.omega * self.Lambda0
         p = settings.passivity
-        # F_s gives w = -K_d z, so it satisfies eq 15 iff K_d - nu_p K_d^2 - rho I >= 0.
-        slack = np.linalg.eigvalsh(self.K_d - p.nu_p * self.K_d @ self.K_d - p.rho * np.eye(n))[0]
-        if slack < 0:
-            lam = np.linalg.eigvalsh(self.K_d)[0]
-            raise PnmpcError(
-                f"passivity: rho = {p.rho} and nu_p = {p.nu_p} exclude the terminal law F_s itself "
-                f"(need K_d - nu_p K_d^2 >= rho I; smallest eigenvalue of K_d is {lam:.4g})"
-            )
+        self.R, self.K_d = self.gain_matrices(settings.gains)
         self.variant = settings.variant
         self.imposes_passivity = self.variant in ("pnmpc", "pnmpc1")
         self.uses_terminal = self.variant == "pnmpc"
@@ -260,6 +250,30 @@ class PnmpcController:
             self._qp = make_solver(H_mask, A_mask, settings.solver)
         self.last: ControlOutput | None = None
         self.last_qp: tuple[np.ndarray, ...] | None = None
+
+    def gain_matrices(self, g: GainSettings) -> tuple[np.ndarray, np.ndarray]:
+        """(R, K_d) of F_s for these gains; PnmpcError if the passivity settings exclude F_s itself."""
+        R = g.omega**2 * self.Lambda0
+        K_d = 2.0 * g.zeta * g.omega * self.Lambda0
+        p = self.settings.passivity
+        # F_s gives w = -K_d z, so it satisfies eq 15 iff K_d - nu_p K_d^2 - rho I >= 0.
+        slack = np.linalg.eigvalsh(K_d - p.nu_p * K_d @ K_d - p.rho * np.eye(self.n))[0]
+        if slack < 0:
+            lam = np.linalg.eigvalsh(K_d)[0]
+            raise PnmpcError(
+                f"passivity: rho = {p.rho} and nu_p = {p.nu_p} exclude the terminal law F_s itself "
+                f"(need K_d - nu_p K_d^2 >= rho I; smallest eigenvalue of K_d is {lam:.4g})"
+            )
+        return R, K_d
+
+    def set_gains(self, gains: GainSettings) -> None:
+        """New gains of F_s (omega, zeta) and of the null-space damping, from the next sample on.
+
+        V's metric R changes with omega, so V jumps at a change while the state does not.
+        """
+        self.R, self.K_d = self.gain_matrices(gains)
+        self._Kfb = np.concatenate([self.R, self.K_d], axis=1)
+        self.settings = dataclasses.replace(self.settings, gains=gains)
 
     def set_weights(self, weights: WeightSettings) -> None:
         """New cost weights, from the next sample on (the QP's structure does not change)."""

@@ -36,7 +36,8 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from plant_sim.errors import PlantError
 from plant_sim.plant import Plant, load_plant_settings
-from pnmpc_core.controller import VARIANTS, PnmpcController, WeightSettings, even_blocking, load_controller_settings
+from pnmpc_core.controller import (VARIANTS, GainSettings, PnmpcController, WeightSettings, even_blocking,
+                                   load_controller_settings)
 from pnmpc_core.description import default_config_dir
 from pnmpc_core.errors import PnmpcError
 from pnmpc_core.model import RobotModel, task_kinematics
@@ -648,6 +649,7 @@ class ControllerNode(SuiteNode):
     """The PNMPC: state, bias and reference in; actuator command and diagnostics out."""
 
     WEIGHTS = ("weights.position", "weights.velocity", "weights.input")
+    GAINS = ("gains.omega", "gains.zeta", "gains.null_space_damping")
 
     def __init__(self) -> None:
         super().__init__(topo.CONTROLLER)
@@ -659,6 +661,10 @@ class ControllerNode(SuiteNode):
         for name in self.WEIGHTS:
             self.declare_parameter(name, float(getattr(s.weights, name.split(".")[1])),
                                    ParameterDescriptor(description=f"cost weight ({name}), takes effect next sample"))  # fmt: skip
+        for name, text in zip(self.GAINS, ("omega of F_s (rad/s)", "damping ratio zeta of F_s",
+                                           "null-space damping k_N (1/s)")):  # fmt: skip
+            self.declare_parameter(name, float(getattr(s.gains, name.split(".")[1])),
+                                   ParameterDescriptor(description=f"{text}, takes effect next sample"))  # fmt: skip
         variant = self.get_parameter("variant").value
         horizon = int(self.get_parameter("horizon").value)
         if variant not in VARIANTS:
@@ -666,11 +672,16 @@ class ControllerNode(SuiteNode):
         if horizon < 1:
             raise PnmpcError(f"parameter horizon: must be >= 1, got {horizon}")
         blocking = s.blocking if horizon == s.horizon else even_blocking(horizon)
-        weights = WeightSettings(**{n.split(".")[1]: float(self.get_parameter(n).value) for n in self.WEIGHTS})
+        try:
+            weights = WeightSettings(**{n.split(".")[1]: float(self.get_parameter(n).value) for n in self.WEIGHTS})
+            gains = GainSettings(**{n.split(".")[1]: float(self.get_parameter(n).value) for n in self.GAINS})
+        except SettingsValueError as exc:
+            group = "weights" if exc.key in ("position", "velocity", "input") else "gains"
+            raise PnmpcError(f"parameter {group}.{exc.key}: {exc.message}") from None
         # Lockstep runs in simulation time: a wall-clock deadline would make it non-deterministic.
         deadline = s.deadline_s if self.mode == "realtime" else 0.0
         self.settings = dataclasses.replace(s, variant=variant, horizon=horizon, blocking=blocking, weights=weights,
-                                            deadline_s=deadline)  # fmt: skip
+                                            gains=gains, deadline_s=deadline)  # fmt: skip
         self.controller = PnmpcController(self.model, self.settings, make_reference(
             self.settings.reference, self.layout, initial_task_pose(self.model)))  # fmt: skip
         self.add_on_set_parameters_callback(self._on_parameters)
@@ -685,6 +696,7 @@ class ControllerNode(SuiteNode):
         self.p_cmd = self.pub(topo.COMMAND, JointState)
         self.p_diag = self.pub(topo.DIAGNOSTICS, DiagnosticArray)
         self._new_weights: WeightSettings | None = None
+        self._new_gains: GainSettings | None = None
         self.start_stepping()
 
     def _reference_for(self, ns: int) -> SampledReference | None:
@@ -702,15 +714,31 @@ class ControllerNode(SuiteNode):
         return None
 
     def _on_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        values = {n.split(".")[1]: float(self.get_parameter(n).value) for n in self.WEIGHTS}
-        for p in params:
-            if p.name in self.WEIGHTS:
-                values[p.name.split(".")[1]] = float(p.value)
+        """Validate weights and gains as a whole; the step applies them at the next sample."""
+        new = {p.name: p for p in params}
+        if not any(n in new for n in self.WEIGHTS + self.GAINS):
+            return SetParametersResult(successful=True)
+
+        def values(names: tuple[str, ...]) -> dict[str, float]:
+            out = {}
+            for n in names:
+                v = new[n].value if n in new else self.get_parameter(n).value
+                if isinstance(v, bool) or not isinstance(v, (int, float)):
+                    raise SettingsValueError(n.split(".")[1], f"must be a number, got {v!r}")
+                out[n.split(".")[1]] = float(v)
+            return out
+
+        group = "weights"
         try:
-            w = WeightSettings(**values)
+            w = WeightSettings(**values(self.WEIGHTS))
+            group = "gains"
+            g = GainSettings(**values(self.GAINS))
+            self.controller.gain_matrices(g)  # the passivity settings must still admit F_s
         except SettingsValueError as exc:
-            return SetParametersResult(successful=False, reason=f"weights.{exc.key}: {exc.message}")
-        self._new_weights = w
+            return SetParametersResult(successful=False, reason=f"{group}.{exc.key}: {exc.message}")
+        except PnmpcError as exc:
+            return SetParametersResult(successful=False, reason=f"gains: {exc}")
+        self._new_weights, self._new_gains = w, g
         return SetParametersResult(successful=True)
 
     def _step(self) -> None:
@@ -738,6 +766,9 @@ class ControllerNode(SuiteNode):
         if self._new_weights is not None:
             self.controller.set_weights(self._new_weights)
             self._new_weights = None
+        if self._new_gains is not None:
+            self.controller.set_gains(self._new_gains)
+            self._new_gains = None
         y_m = None if ym_msg is None else m.parse_task_vector(self.layout, ym_msg)
         self.controller.reference = reference
         out = self.controller.step(ns * 1e-9, q, v, y_m=y_m)

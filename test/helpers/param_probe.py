@@ -37,12 +37,14 @@ def main() -> None:
         rclpy.shutdown()
         return
     results = {}
-    for name, value in (("weights.velocity", 5.0), ("weights.velocity", -1.0), ("horizon", 20)):
+    for name, value in (("weights.velocity", 5.0), ("weights.velocity", -1.0), ("horizon", 20),
+                        ("gains.omega", 25.0), ("gains.zeta", 0.0)):  # fmt: skip
         r = run(client.set_parameters([Parameter(name, value=value)]))
         results[f"{name}={value}"] = {"ok": r.results[0].successful, "reason": r.results[0].reason}
     time.sleep(0.2)
-    after = run(client.get_parameters(["weights.velocity"]))
-    values["weights.velocity_after"] = after.values[0].double_value
+    after = run(client.get_parameters(["weights.velocity", "gains.omega", "gains.zeta"]))
+    for name, v in zip(("weights.velocity", "gains.omega", "gains.zeta"), after.values):
+        values[f"{name}_after"] = v.double_value
     json.dump({"values": values, "set": results}, open(out, "w"))
     node.destroy_node()
     rclpy.shutdown()
