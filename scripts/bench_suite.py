@@ -3,15 +3,19 @@
 
 Usage: python scripts/bench_suite.py [--seconds 20] [--domain-id 77]
 
-Realtime: the plant steps on the wall clock at the sample rate, whatever arrives; the latency
-is from a sample's publication by the plant to the arrival of the command stamped with it,
-and a miss is a sample whose command had not arrived when the plant stepped. Lockstep: sim
+Realtime: the plant ticks on the wall clock at the sample rate, whatever arrives; the latency
+is from a sample's tick (the instant its state stands for) to the plant's receipt of the command
+stamped with it, and a miss is a sample whose command had not arrived by the next tick.
+Overruns: ticks the plant itself could not keep. Bias held, no reference, fallbacks: the
+controller's counts of samples without a model output, skipped for want of a reference window,
+and answered by F_s alone. Lockstep: sim
 seconds per wall second. Every run on its own ROS_DOMAIN_ID, discovery limited to localhost.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import subprocess
 import sys
@@ -25,29 +29,49 @@ import pnmpc_ros  # noqa: F401
 from pnmpc_core.description import default_config_dir
 
 
-def plant_diagnostics(domain: int, seconds: float) -> dict[str, str]:
-    """Listen to /plant/diagnostics for a while in a separate process; the last report."""
+def plant_diagnostics(domain: int, seconds: float, mode: str) -> subprocess.Popen[str]:
+    """Listen for a while in a separate process: the plant's last report, and the controller's
+    counters (fallbacks, bias_held, reference_short) from its newest diagnostics, prefixed ctl_."""
     code = f"""
 import json, time, pnmpc_ros, rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.serialization import deserialize_message
 from pnmpc_ros import topology as topo
-rclpy.init(); n = rclpy.create_node('bench_listener'); last = {{}}
+rclpy.init(); n = rclpy.create_node('bench_listener'); last = {{}}; ctl = [None]
 def cb(msg):
     last.update({{kv.key: kv.value for kv in msg.status[0].values}})
 n.create_subscription(DiagnosticArray, topo.PLANT_DIAGNOSTICS.name, cb, topo.PLANT_DIAGNOSTICS.qos)
+# serialized, decoded once at the end: this listener must not load the machine it measures
+n.create_subscription(DiagnosticArray, topo.DIAGNOSTICS.name, lambda raw: ctl.__setitem__(0, raw),
+                      topo.DIAGNOSTICS.qos_for({mode!r}), raw=True)
 t0 = time.monotonic()
 while time.monotonic() - t0 < {seconds}:
     rclpy.spin_once(n, timeout_sec=0.1)
+if ctl[0] is not None:
+    d = deserialize_message(ctl[0], DiagnosticArray)
+    last.update({{"ctl_" + kv.key: kv.value for kv in d.status[0].values}})
 print(json.dumps(last))
 """
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=seconds + 60)
-    import json
-
-    return json.loads(r.stdout.strip().splitlines()[-1]) if r.stdout.strip() else {}
+    return subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE, text=True)
 
 
-def run(mode: str, sample_time: float, seconds: float, domain: int, tmp: Path) -> dict[str, str]:
+def node_cpu_seconds(start_pid: int) -> dict[str, float]:
+    """User + system CPU time of each node process the start script runs (from /proc)."""
+    out: dict[str, float] = {}
+    children = Path(f"/proc/{start_pid}/task/{start_pid}/children").read_text().split()
+    for pid in children:
+        try:
+            cmd = Path(f"/proc/{pid}/cmdline").read_text().split("\0")
+            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        name = cmd[3] if "pnmpc_ros.node" in cmd else Path(cmd[1]).name if len(cmd) > 1 else pid
+        out[name] = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return out
+
+
+def run(mode: str, sample_time: float, seconds: float, domain: int, tmp: Path, priorities: bool) -> dict[str, str]:
     cfg = default_config_dir()
     ctl = yaml.safe_load((cfg / "controller.yaml").read_text())
     ctl["sample_time_s"] = sample_time
@@ -56,6 +80,10 @@ def run(mode: str, sample_time: float, seconds: float, domain: int, tmp: Path) -
     ctl_path.write_text(yaml.safe_dump(ctl))
     params = yaml.safe_load((cfg / "suite.yaml").read_text())
     params["/**"]["ros__parameters"]["controller_config"] = str(ctl_path)
+    if not priorities:
+        for section in params.values():
+            section["ros__parameters"].pop("realtime_priority", None)
+        params["/**"]["ros__parameters"]["realtime_priority"] = 0
     params_path = tmp / f"suite_{mode}_{int(1 / sample_time)}.yaml"
     params_path.write_text(yaml.safe_dump(params))
     start = [sys.executable, "-m", "pnmpc_ros.start", "--mode", mode, "--duration", "0", "--domain-id", str(domain),
@@ -67,8 +95,16 @@ def run(mode: str, sample_time: float, seconds: float, domain: int, tmp: Path) -
         if suite.poll() is not None or time.monotonic() - t0 > 90:
             raise SystemExit("the suite did not come up")
     wall0 = time.monotonic()
-    diag = plant_diagnostics(domain, seconds)
+    listener = plant_diagnostics(domain, seconds, mode)
+    time.sleep(min(2.0, seconds / 4))  # CPU over the middle of the run, once the loop is going
+    cpu0, c0 = node_cpu_seconds(suite.pid), time.monotonic()
+    time.sleep(seconds / 2)
+    cpu1, c1 = node_cpu_seconds(suite.pid), time.monotonic()
+    out, _ = listener.communicate(timeout=seconds + 60)
+    diag = json.loads(out.strip().splitlines()[-1]) if out.strip() else {}
     diag["wall_s"] = f"{time.monotonic() - wall0:.1f}"
+    # CPU per sample period, in ms: what each process costs the two cores per sample
+    diag["cpu_ms_per_sample"] = {k: 1e3 * (cpu1[k] - cpu0.get(k, 0.0)) / ((c1 - c0) / sample_time) for k in cpu1}
     suite.send_signal(2)
     suite.wait(timeout=30)
     return diag
@@ -78,24 +114,41 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--domain-id", type=int, default=77)
+    ap.add_argument("--no-priorities", action="store_true",
+                    help="every node on the normal scheduler (realtime_priority 0), as with realtime_priority unset")
     ap.add_argument("--runs", default="realtime:500,realtime:1000,lockstep:500",
                     help="comma-separated mode:rate_hz pairs")
     args = ap.parse_args()
-    print("| mode | rate | samples | latency median (ms) | latency p99 (ms) | missed samples | miss rate | sim s per wall s |")
-    print("|---|---|---|---|---|---|---|---|")
+    print("| mode | rate | samples | latency median (ms) | p99 (ms) | p99.9 (ms) | max (ms) | missed samples | miss rate "
+          "| overruns | bias held | no reference | fallbacks | sim s per wall s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as tmpd:
         tmp = Path(tmpd)
+        cpu_tables: list[tuple[str, dict[str, float]]] = []
         runs = [(r.split(":")[0], 1.0 / float(r.split(":")[1])) for r in args.runs.split(",")]
         for i, (mode, Ts) in enumerate(runs):
-            d = run(mode, Ts, args.seconds, args.domain_id + i, tmp)
+            d = run(mode, Ts, args.seconds, args.domain_id + i, tmp, not args.no_priorities)
+            cpu_tables.append((f"{mode} {1 / Ts:.0f} Hz", d.pop("cpu_ms_per_sample")))
             steps = int(d.get("steps", 0))
             late = int(d.get("late", 0))
             rate = f"{1 / Ts:.0f} Hz"
             sim_per_wall = float(d.get("t", 0)) / max(float(d.get("wall_s", 1)), 1e-9)
             miss = f"{100 * late / steps:.2f} %" if steps else "-"
+            rt = mode == "realtime"
             print(f"| {mode} | {rate} | {steps} | {float(d.get('latency_median_ms', 0)):.3f} "
-                  f"| {float(d.get('latency_p99_ms', 0)):.3f} | {late if mode == 'realtime' else '-'} "
-                  f"| {miss if mode == 'realtime' else '-'} | {sim_per_wall:.3f} |", flush=True)  # fmt: skip
+                  f"| {float(d.get('latency_p99_ms', 0)):.3f} | {float(d.get('latency_p999_ms', 0)):.3f} "
+                  f"| {float(d.get('latency_max_ms', 0)):.3f} | {late if rt else '-'} | {miss if rt else '-'} "
+                  f"| {d.get('overruns', '-') if rt else '-'} | {d.get('ctl_bias_held', '-')} "
+                  f"| {d.get('ctl_reference_short', '-')} | {d.get('ctl_fallbacks', '-')} | {sim_per_wall:.3f} |",
+                  flush=True)  # fmt: skip
+    print()
+    print("CPU per sample (ms), user + system, over the middle of each run; two cores give 2 x the sample time:")
+    print()
+    names = sorted({k for c in cpu_tables for k in c[1]})
+    print("| run | " + " | ".join(names) + " | total |")
+    print("|---|" + "---|" * (len(names) + 1))
+    for label, c in cpu_tables:
+        print(f"| {label} | " + " | ".join(f"{c.get(k, 0.0):.2f}" for k in names) + f" | {sum(c.values()):.2f} |")
     return 0
 
 

@@ -37,8 +37,11 @@ def test_simulate_zero_writes_urdf_trajectory_metrics_and_figure(tmp_path) -> No
 
 
 def test_simulate_with_the_same_seed_is_reproducible(tmp_path) -> None:
+    # --deadline 0: a wall-clock solver deadline makes a loaded machine fall back to F_s where an
+    # idle one does not (by design); without it the run depends on the seed alone.
     for name in ("a", "b"):
-        r = _run("simulate", "--duration", "0.2", "--initial-velocity-seed", "3", "--out", str(tmp_path / name))
+        r = _run("simulate", "--duration", "0.2", "--initial-velocity-seed", "3", "--deadline", "0",
+                 "--out", str(tmp_path / name))  # fmt: skip
         assert r.returncode == 0, r.stderr
     with np.load(tmp_path / "a" / "trajectory.npz") as a, np.load(tmp_path / "b" / "trajectory.npz") as b:
         np.testing.assert_array_equal(a["q"], b["q"])

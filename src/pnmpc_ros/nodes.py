@@ -278,8 +278,12 @@ class PlantSimulator(SuiteNode):
         self.clock_every = self.get_parameter("clock_every").value
         if not isinstance(self.clock_every, int) or self.clock_every < 1:
             raise PnmpcError(f"parameter clock_every: must be an integer >= 1, got {self.clock_every!r}")
+        self.declare_parameter("wait_for_clock_node", "", ParameterDescriptor(
+            description="publish the first sample only once this node (the reference generator) subscribes to /clock",
+            read_only=True))  # fmt: skip
         self.wait_for = int(self.get_parameter("wait_for_subscribers").value)
         self.wait_for_node = str(self.get_parameter("wait_for_node").value)
+        self.wait_for_clock_node = str(self.get_parameter("wait_for_clock_node").value)
         self.duration = float(self.get_parameter("duration_s").value)
         self.on_bad = self.get_parameter("on_bad_command").value
         if self.on_bad not in ("hold", "safe"):
@@ -396,7 +400,8 @@ class PlantSimulator(SuiteNode):
         """Publish the first sample once the readers asked for are there."""
         if self._sent_at < 0:
             if self.p_js.get_subscription_count() >= self.wait_for and (
-                    not self.wait_for_node or subscribed_by(self, self.wait_for_node, self._counted)):
+                    not self.wait_for_node or subscribed_by(self, self.wait_for_node, self._counted)) and (
+                    not self.wait_for_clock_node or subscribed_by(self, self.wait_for_clock_node, [topo.CLOCK_TOPIC.name])):
                 self._publish_sample(time.monotonic())
             return False
         return True

@@ -71,6 +71,8 @@ def _node_command(name: str, args: argparse.Namespace) -> list[str]:
         cmd += ["-p", f"{PLANT}:wait_for_subscribers:={readers + bool(args.out) + bool(args.record)}"]
         if args.record:
             cmd += ["-p", f"{PLANT}:wait_for_node:={topo.RECORDER}"]
+        if topo.REFERENCE in args.nodes:  # its windows follow /clock: it must not miss the first one
+            cmd += ["-p", f"{PLANT}:wait_for_clock_node:={topo.REFERENCE}"]
     if name == topo.CONTROLLER and args.controller:
         cmd += ["-p", f"{topo.CONTROLLER}:variant:={args.controller}"]
     return cmd
