@@ -23,9 +23,12 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
+import yaml
+
 import pnmpc_ros  # noqa: F401  (the ROS environment)
 from pnmpc_ros import topology as topo
 from pnmpc_ros.bag import BagReader, BagWriter
+from pnmpc_core.description import default_config_dir
 
 PUBLISHER = """
 import sys, time, pnmpc_ros, rclpy
@@ -96,14 +99,22 @@ def dds_throughput(tmp: Path, domain: int, seconds: float) -> None:
               flush=True)  # fmt: skip
 
 
-def suite_loss(tmp: Path, domain: int, seconds: float) -> None:
+def suite_loss(tmp: Path, domain: int, seconds: float, rate_hz: float) -> None:
     from rclpy.serialization import deserialize_message
 
     from pnmpc_ros.ros_types import message_class
 
-    bag = tmp / "suite_realtime"
+    bag = tmp / f"suite_realtime_{rate_hz:g}"
+    cfg = default_config_dir()
+    ctl = yaml.safe_load((cfg / "controller.yaml").read_text())
+    ctl["sample_time_s"] = ctl["deadline_s"] = 1.0 / rate_hz
+    (tmp / "controller.yaml").write_text(yaml.safe_dump(ctl))
+    params = yaml.safe_load((cfg / "suite.yaml").read_text())
+    params["/**"]["ros__parameters"]["controller_config"] = str(tmp / "controller.yaml")
+    (tmp / "suite.yaml").write_text(yaml.safe_dump(params))
     subprocess.run([sys.executable, "-m", "pnmpc_ros.start", "--mode", "realtime", "--duration", str(seconds),
-                    "--domain-id", str(domain), "--localhost-only", "--quiet", "--record", str(bag)],
+                    "--domain-id", str(domain), "--localhost-only", "--quiet", "--record", str(bag),
+                    "--params-file", str(tmp / "suite.yaml")],
                    capture_output=True, text=True, timeout=seconds * 10 + 120)  # fmt: skip
     reader = BagReader(bag)
     pub_times: dict[str, list[int]] = defaultdict(list)
@@ -114,7 +125,7 @@ def suite_loss(tmp: Path, domain: int, seconds: float) -> None:
         if m.topic == topo.NODE_STATUS.name:
             st = deserialize_message(m.data, status_type).status[0]
             last[st.name] = (m.publish_time_ns, {kv.key.removeprefix("published "): int(kv.value) for kv in st.values})
-    print(f"\n| suite, realtime 500 Hz, {seconds:g} s sim, recorded | published (node reports) | in the bag | lost |")
+    print(f"\n| suite, realtime {rate_hz:g} Hz, {seconds:g} s sim, recorded | published (node reports) | in the bag | lost |")
     print("|---|---|---|---|")
     total_pub = total_bag = 0
     for node in sorted(last):
@@ -133,12 +144,17 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     ap.add_argument("--seconds", type=float, default=5.0)
     ap.add_argument("--domain-id", type=int, default=60)
+    ap.add_argument("--suite-rates", default="500,250", help="comma-separated sample rates (Hz) of the recorded suite")
+    ap.add_argument("--suite-only", action="store_true", help="only the recorded-suite part")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
-        writer_throughput(tmp)
-        dds_throughput(tmp, args.domain_id, args.seconds)
-        suite_loss(tmp, args.domain_id + 10, args.seconds)
+        if not args.suite_only:
+            writer_throughput(tmp)
+            dds_throughput(tmp, args.domain_id, args.seconds)
+        for i, rate in enumerate(float(r) for r in args.suite_rates.split(",")):
+            (tmp / f"suite_{i}").mkdir()
+            suite_loss(tmp / f"suite_{i}", args.domain_id + 10 + i, args.seconds, rate)
     return 0
 
 

@@ -12,7 +12,6 @@ Run one node: ``python -m pnmpc_ros.node NAME --ros-args --params-file config/su
 from __future__ import annotations
 
 import dataclasses
-import os
 import time
 from collections import OrderedDict, deque
 from pathlib import Path
@@ -50,6 +49,7 @@ from . import messages as m
 from . import topology as topo
 from .graph import subscribed_by
 from .offline import initial_task_pose
+from .sched import set_fifo_priority
 
 TICK_S = 0.05  # a step also runs this often (wall clock) when nothing arrives
 WALL = RosClock(clock_type=ClockType.STEADY_TIME)  # timers must not wait for /clock: the plant makes it
@@ -138,23 +138,15 @@ class SuiteNode(Node):
         self.create_timer(topo.NODE_STATUS_PERIOD_S, self.publish_status, clock=WALL)
 
     def apply_realtime_priority(self) -> None:
-        """Realtime mode: put every thread of this process (DDS's included) under SCHED_FIFO.
-
-        As ros2_control's controller manager does, and with the same fallback: without the
-        privilege the node warns and runs on the normal scheduler. Threads started later
-        inherit the policy.
-        """
+        """Realtime mode: SCHED_FIFO for the whole node, or a warning and the normal scheduler."""
         if self.mode != "realtime" or self.priority == 0:
             return
-        param = os.sched_param(self.priority)
-        try:
-            for tid in os.listdir("/proc/self/task"):
-                os.sched_setscheduler(int(tid), os.SCHED_FIFO, param)
-        except (OSError, AttributeError) as exc:
-            self.get_logger().warning(f"realtime_priority {self.priority}: SCHED_FIFO refused ({exc}); "
+        refused = set_fifo_priority(self.priority)
+        if refused:
+            self.get_logger().warning(f"realtime_priority {self.priority}: SCHED_FIFO refused ({refused}); "
                                       "running on the normal scheduler")  # fmt: skip
-            return
-        self.get_logger().info(f"SCHED_FIFO priority {self.priority}")
+        else:
+            self.get_logger().info(f"SCHED_FIFO priority {self.priority}")
 
     def next_sample(self, trigger: StampedStore) -> int | None:
         """The newest sample's stamp if it has not been handled yet.

@@ -30,6 +30,7 @@ from .argtypes import add_dds_options, apply_dds_options, non_negative_float, po
 from .bag import COMPRESSIONS, BagError, BagWriter
 from .qos import qos_from_endpoints, qos_to_dict
 from .ros_types import message_class
+from .sched import set_fifo_priority
 
 #: Infrastructure topics left out of "everything" (name them to record them).
 EXCLUDED_BY_DEFAULT = ("/rosout", "/parameter_events")
@@ -150,6 +151,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--chunk-size", type=int, default=1 << 20, help="bytes per chunk (default 1 MiB)")
     ap.add_argument("--flush-period", type=positive_float, default=1.0,
                     help="cut and flush a chunk at least this often, in s (default 1): a SIGKILL loses at most this")  # fmt: skip
+    ap.add_argument("--realtime-priority", type=int, default=0, metavar="N",
+                    help="SCHED_FIFO priority 1-99 for the recorder's threads (default 0: the normal scheduler); "
+                         "next to realtime nodes it is otherwise left the time they do not use")  # fmt: skip
     add_dds_options(ap)
     ap.add_argument("--quiet", action="store_true")
     return ap
@@ -158,6 +162,8 @@ def build_parser() -> argparse.ArgumentParser:
 def _check_args(ap: argparse.ArgumentParser, args: argparse.Namespace) -> None:
     if args.chunk_size < 1024:
         ap.error(f"--chunk-size: must be >= 1024 bytes, got {args.chunk_size}")
+    if not 0 <= args.realtime_priority <= 99:
+        ap.error(f"--realtime-priority: must be 0-99, got {args.realtime_priority}")
     for t in args.topics or []:
         if not t.startswith("/"):
             ap.error(f"--topics: {t!r} is not an absolute topic name (it must start with /)")
@@ -178,6 +184,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     rec = Recorder(writer, args.topics, flush_period_s=args.flush_period)
+    if args.realtime_priority:
+        refused = set_fifo_priority(args.realtime_priority)
+        if refused:
+            print(f"pnmpc record: warning: --realtime-priority {args.realtime_priority}: SCHED_FIFO refused "
+                  f"({refused}); recording on the normal scheduler", file=sys.stderr)  # fmt: skip
     # Not the events executor: it never delivered to the subscriptions made after add_node
     # (this one subscribes as topics appear).
     executor = SingleThreadedExecutor()

@@ -54,6 +54,10 @@ RECORDER = "recorder"  # its key among the processes
 RECORDER_GRACE_S = 10.0  # writing the rest of the queue and the summary
 
 
+#: SCHED_FIFO priority of the recorder in realtime mode (config/suite.yaml gives the nodes 50-80).
+RECORDER_REALTIME_PRIORITY = 40
+
+
 def recorded_topics(nodes: Sequence[str]) -> list[str]:
     """What ``--record`` records: every topic the started nodes publish."""
     return [t.name for t in topo.all_topics() if t.publisher in nodes or t.publisher == topo.EVERY_NODE]
@@ -96,6 +100,8 @@ class Suite:
     def start_recorder(self) -> None:
         cmd = [sys.executable, "-m", "pnmpc_ros.recorder", self.args.record, "--topics",
                *recorded_topics(self.args.nodes)]  # fmt: skip
+        if self.args.mode == "realtime":  # below the loop's nodes, above kinematics and tools
+            cmd += ["--realtime-priority", str(RECORDER_REALTIME_PRIORITY)]
         self.procs[RECORDER] = subprocess.Popen(cmd, env=self.env, stdin=subprocess.DEVNULL, start_new_session=True)
 
     def dead(self) -> list[tuple[str, int]]:
