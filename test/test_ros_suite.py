@@ -210,12 +210,16 @@ def test_parameters_can_be_read_and_weights_and_gains_changed_while_running(tmp_
     assert p["values"]["gains.zeta_after"] == 1.0  # a refused value leaves the old one
 
 
-@pytest.mark.parametrize("param, message", [
-    ("horizon:=0", "parameter horizon: must be >= 1"),
-    ("variant:=lqr", "parameter variant: must be one of"),
+@pytest.mark.parametrize("node, param, message", [
+    (topo.CONTROLLER, "horizon:=0", "parameter horizon: must be >= 1"),
+    (topo.CONTROLLER, "variant:=lqr", "parameter variant: must be one of"),
+    (topo.CONTROLLER, "gains.zeta:=-1.0", "parameter gains.zeta: must be positive"),
+    (topo.CONTROLLER, "realtime_priority:=120", "parameter realtime_priority: must be an integer 0-99"),
+    (topo.PLANT, "clock_every:=0", "parameter clock_every: must be an integer >= 1"),
+    (topo.REFERENCE, "lookahead:=12", "parameter lookahead: must be an integer >= window_every + horizon + 1 = 21"),
 ])  # fmt: skip
-def test_a_node_refuses_to_start_on_a_bad_parameter_and_names_it(param: str, message: str) -> None:
-    r = subprocess.run([sys.executable, "-m", "pnmpc_ros.node", topo.CONTROLLER, "--ros-args", "-p", param],
+def test_a_node_refuses_to_start_on_a_bad_parameter_and_names_it(node: str, param: str, message: str) -> None:
+    r = subprocess.run([sys.executable, "-m", "pnmpc_ros.node", node, "--ros-args", "-p", param],
                        env=_env(DOMAIN + 4), capture_output=True, text=True, timeout=60)  # fmt: skip
     assert r.returncode == 2
     assert message in r.stderr and "Traceback" not in r.stderr
