@@ -312,13 +312,13 @@ def test_start_options_reach_the_nodes_over_the_params_file(tmp_path) -> None:
 
 
 def test_realtime_mode_runs_on_the_wall_clock_and_stops_cleanly(tmp_path) -> None:
-    """Realtime: the plant steps whatever arrives (docs/performance.md: the loop cannot keep up yet)."""
+    """Realtime: the plant ticks whatever arrives (docs/performance.md: at 500 Hz most commands are late)."""
     out = tmp_path / "rt"
     suite = _start(DOMAIN + 8, "--mode", "realtime", "--duration", "0.5", "--quiet", "--out", str(out))
     assert suite.wait(timeout=150) == 0, suite.stderr.read() if suite.stderr else ""
     m = json.loads((out / "metrics.json").read_text())
     # The script ends when the plant's clock reaches --duration (exit 0 above), and the loop
-    # closed: some samples were answered (only some: it cannot keep up yet).
+    # closed: some samples were answered (not all: on two cores 500 Hz does not keep up).
     assert m["samples"] >= 1
     assert _node_processes(DOMAIN + 8) == []
 
