@@ -26,9 +26,9 @@ from pathlib import Path
 import yaml
 
 import pnmpc_ros  # noqa: F401  (the ROS environment)
+from pnmpc_core.description import default_config_dir
 from pnmpc_ros import topology as topo
 from pnmpc_ros.bag import BagReader, BagWriter
-from pnmpc_core.description import default_config_dir
 
 PUBLISHER = """
 import sys, time, pnmpc_ros, rclpy

@@ -35,8 +35,14 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from plant_sim.errors import PlantError
 from plant_sim.plant import Plant, load_plant_settings
-from pnmpc_core.controller import (VARIANTS, GainSettings, PnmpcController, WeightSettings, even_blocking,
-                                   load_controller_settings)
+from pnmpc_core.controller import (
+    VARIANTS,
+    GainSettings,
+    PnmpcController,
+    WeightSettings,
+    even_blocking,
+    load_controller_settings,
+)
 from pnmpc_core.description import default_config_dir
 from pnmpc_core.errors import PnmpcError
 from pnmpc_core.model import RobotModel, task_kinematics
@@ -629,7 +635,7 @@ class SampledReference:
 
     def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         t = np.atleast_1d(t)
-        i0 = int(round((m.stamp_ns(float(t[0])) - self.start_ns) / self.Ts_ns))
+        i0 = round((m.stamp_ns(float(t[0])) - self.start_ns) / self.Ts_ns)
         i1 = i0 + len(t)
         mu, mud, mudd = self.arrays
         if i0 < 0 or i1 > len(mu):

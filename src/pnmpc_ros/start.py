@@ -176,11 +176,10 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
 
     from .graph import subscribed_by
     from .monitor import Monitor
-
-    from rclpy.signals import SignalHandlerOptions
 
     # SIGTERM (a service manager, `timeout`, `kill`) stops the suite as Ctrl-C does; rclpy's own
     # handlers would shut the context down under the monitor's thread and leave the nodes running.
