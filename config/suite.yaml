@@ -23,7 +23,7 @@ pnmpc_controller:
     # gains.omega, gains.zeta, gains.null_space_damping: from controller_config, changeable while running
 process_model:
   ros__parameters:
-    realtime_priority: 60     # its y_m is the controller's bias: ahead of kinematics and the rest
+    realtime_priority: 60     # below the controller: at 500 Hz its work would delay the step (75 measured worse)
 reference_generator:
   ros__parameters:
     realtime_priority: 50     # a window every 20 ms, cheap, and the controller cannot run without one

@@ -344,8 +344,11 @@ class PlantSimulator(SuiteNode):
         self._sent_wall.setdefault(ns, now if sampled_at is None else sampled_at)
         while len(self._sent_wall) > HISTORY:
             self._sent_wall.popitem(last=False)
-        self.p_js.publish(m.joint_state_msg(self.layout, ns, q[7:], v[6:], self.plant.applied_tau[6:]))
-        self.p_odom.publish(m.odom_msg(ns, q[:7], v[:6]))
+        # Both built first, then sent back to back: a reader still busy with the first finds the
+        # second waiting, instead of going to sleep between them (a wake-up is what costs here).
+        js, odom = m.joint_state_msg(self.layout, ns, q[7:], v[6:], self.plant.applied_tau[6:]), m.odom_msg(ns, q[:7], v[:6])
+        self.p_js.publish(js)
+        self.p_odom.publish(odom)
         if self.k % self.clock_every == 0 or self._sent_at < 0 or self.done:
             self.p_clock.publish(Clock(clock=m.to_stamp(ns)))
         for i, p in enumerate(self.p_ee):
