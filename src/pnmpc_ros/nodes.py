@@ -314,6 +314,7 @@ class PlantSimulator(SuiteNode):
         self._sent_at = -1.0
         self.done = False
         self._ahead = False  # realtime: the next sample is integrated, waiting for its tick
+        self._ahead_msgs: list[tuple[Any, Any]] = []  # and its messages, built
         self._next_tick = 0.0  # realtime: monotonic time of the next tick, once started
         if self.mode == "lockstep":
             self.start_stepping()
@@ -331,29 +332,35 @@ class PlantSimulator(SuiteNode):
         else:
             self._integrate_ahead()
 
-    def _publish_sample(self, sampled_at: float | None = None) -> None:
-        """The sensors of the current sample; the state topics first (the loop waits on them).
-
-        ``sampled_at`` is the wall time the sample stands for (realtime: its tick); latency
-        is counted from it.
-        """
+    def _sample_msgs(self) -> list[tuple[Any, Any]]:
+        """The sensors of the current sample, as (publisher, message); the state topics first."""
         ns = self.ns
         meas = self.plant.measure()
         q, v = meas.q(), meas.v()
+        msgs = [(self.p_js, m.joint_state_msg(self.layout, ns, q[7:], v[6:], self.plant.applied_tau[6:])),
+                (self.p_odom, m.odom_msg(ns, q[:7], v[:6]))]  # fmt: skip
+        if self.k % self.clock_every == 0 or self._sent_at < 0 or self.done:
+            msgs.append((self.p_clock, Clock(clock=m.to_stamp(ns))))
+        for i, p in enumerate(self.p_ee):
+            msgs.append((p, m.pose_msg(ns, topo.WORLD_FRAME, meas.ee_position[i], meas.ee_quaternion[i])))
+        msgs.append((self.p_contact, m.wrench_msg(ns, meas.contact_force)))
+        return msgs
+
+    def _publish_sample(self, sampled_at: float | None = None, msgs: list[tuple[Any, Any]] | None = None) -> None:
+        """Send the current sample (``msgs``, if built ahead); ``sampled_at`` is the wall time the
+        sample stands for (realtime: its tick), and latency is counted from it.
+
+        Everything is built before anything is sent, so /joint_states and /base/odom go out
+        back to back: a reader still busy with the first finds the second waiting, instead of
+        going to sleep between them (a wake-up is what costs here).
+        """
+        msgs = self._sample_msgs() if msgs is None else msgs
         now = time.monotonic()
-        self._sent_wall.setdefault(ns, now if sampled_at is None else sampled_at)
+        self._sent_wall.setdefault(self.ns, now if sampled_at is None else sampled_at)
         while len(self._sent_wall) > HISTORY:
             self._sent_wall.popitem(last=False)
-        # Both built first, then sent back to back: a reader still busy with the first finds the
-        # second waiting, instead of going to sleep between them (a wake-up is what costs here).
-        js, odom = m.joint_state_msg(self.layout, ns, q[7:], v[6:], self.plant.applied_tau[6:]), m.odom_msg(ns, q[:7], v[:6])
-        self.p_js.publish(js)
-        self.p_odom.publish(odom)
-        if self.k % self.clock_every == 0 or self._sent_at < 0 or self.done:
-            self.p_clock.publish(Clock(clock=m.to_stamp(ns)))
-        for i, p in enumerate(self.p_ee):
-            p.publish(m.pose_msg(ns, topo.WORLD_FRAME, meas.ee_position[i], meas.ee_quaternion[i]))
-        self.p_contact.publish(m.wrench_msg(ns, meas.contact_force))
+        for publisher, msg in msgs:
+            publisher.publish(msg)
         self._sent_at = now
 
     def _take_command(self) -> int | None:
@@ -438,6 +445,8 @@ class PlantSimulator(SuiteNode):
             return
         if self._take_command() == self.ns:
             self._ahead = self._advance()
+            if self._ahead:
+                self._ahead_msgs = self._sample_msgs()  # the tick then only sends
 
     def spin_timeout(self) -> float:
         """Realtime: the spin loop waits no longer than to the next tick.
@@ -468,7 +477,7 @@ class PlantSimulator(SuiteNode):
             return
         if self._ahead:
             self._ahead = False
-            self._publish_sample(tick)
+            self._publish_sample(tick, self._ahead_msgs)
             return
         if self.done:
             self._resend_final()
