@@ -222,6 +222,12 @@ def reference_msg(layout: TaskLayout, ns: int, dt_ns: int, mu: np.ndarray, mud: 
     return msg
 
 
+def reference_stamps(msg: JointTrajectory) -> list[int]:
+    """The sample each point of a reference window stands for: its stamp plus the point's time_from_start."""
+    t0 = from_stamp(msg.header.stamp)
+    return [t0 + p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec for p in msg.points]
+
+
 def parse_reference(layout: TaskLayout, msg: JointTrajectory) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     if list(msg.joint_names) != task_names(layout):
         raise MessageError("reference coordinates do not match this robot")

@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import bisect
 from typing import Any
 
 import numpy as np
@@ -33,22 +32,15 @@ def run_arrays(model: RobotModel, msgs: dict[str, list[Any]], arm: str) -> tuple
             rec[key].setdefault(m.from_stamp(msg.header.stamp), msg)
     rec["diag"] = {k: {kv.key: kv.value for kv in msg.status[0].values} for k, msg in rec.get("diag", {}).items()}
     stamps = sorted(rec.get("js", {}))
-    # The reference comes as windows, one point per sample from each window's stamp.
-    windows = {start: m.parse_reference(lay, msg) for start, msg in rec.get("ref", {}).items()}
-    starts = sorted(windows)
-    Ts_ns = stamps[1] - stamps[0] if len(stamps) > 1 else 1
-
-    def ref_point(ns: int) -> tuple[np.ndarray, np.ndarray] | None:
-        i = bisect.bisect_right(starts, ns) - 1
-        if i < 0:
-            return None
-        mu, mud, _ = windows[starts[i]]
-        j, rem = divmod(ns - starts[i], Ts_ns)
-        return (mu[j], mud[j]) if rem == 0 and j < len(mu) else None
-
-    refs = {ns: ref_point(ns) for ns in stamps}
+    # The reference comes as windows; each point is stamped by its window (overlapping windows
+    # hold the same values for a sample: they are computed from its integer stamp).
+    refs: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+    for start in sorted(rec.get("ref", {})):
+        msg = rec["ref"][start]
+        mu, mud, _ = m.parse_reference(lay, msg)
+        refs.update((ns, (mu[j], mud[j])) for j, ns in enumerate(m.reference_stamps(msg)))
     need = ("odom", "ee", "contact", "cmd", "diag")
-    full = [ns for ns in stamps if refs[ns] is not None and all(ns in rec.get(k, {}) for k in need)]
+    full = [ns for ns in stamps if ns in refs and all(ns in rec.get(k, {}) for k in need)]
     pos = lay.ee_position_slice(lay.arm_index(arm))
     out: dict[str, list[Any]] = {k: [] for k in ("t", "q", "v", "tau", "contact_force", "ee_position",
                                                  "ee_reference", "ee_velocity_reference", "fallback",
