@@ -830,15 +830,22 @@ class ReferenceGenerator(SuiteNode):
             raise PnmpcError(f"parameter lookahead: must be an integer >= window_every + horizon + 1 = "
                              f"{self.every + Np + 1}, got {self.lookahead!r}")  # fmt: skip
         self.reference = make_reference(self.ctl_settings.reference, self.layout, initial_task_pose(self.model))
-        self.clock = StampedStore()
         self.create_subscription(Clock, topo.CLOCK_TOPIC.name, self._on_clock, topo.CLOCK_TOPIC.qos)
         self.p_ref = self.pub(topo.REFERENCE_TOPIC, JointTrajectory)
         self.next_start = 0  # stamp of the next window to send
         self.last_clock = -1
         self.gap = 0  # the interval between the last two /clock messages
+        self._sent: OrderedDict[int, JointTrajectory] = OrderedDict()  # the last windows, by start
 
     def _on_clock(self, msg: Clock) -> None:
         ns = m.from_stamp(msg.clock)
+        if ns == self.last_clock:
+            # The plant re-sends a sample nobody answered (a late joiner): the window it needs
+            # goes out again, as every node re-sends its outputs for a repeated sample.
+            start = ns - ns % (self.every * self.Ts_ns)
+            if start in self._sent:
+                self.p_ref.publish(self._sent[start])
+            return
         if ns < self.last_clock:  # time went back (a replay looped): start again from there
             self.next_start = ns - ns % (self.every * self.Ts_ns)
         elif self.last_clock >= 0:
@@ -860,7 +867,9 @@ class ReferenceGenerator(SuiteNode):
         while self.last_clock >= 0 and self.next_start <= self.last_clock + block + self.gap:
             msg = self.window(self.next_start)
             self.p_ref.publish(msg)
-            self._outputs = [(self.p_ref, msg)]
+            self._sent[self.next_start] = msg
+            while len(self._sent) > 4:
+                self._sent.popitem(last=False)
             self.done_ns = self.next_start
             self.next_start += block
 
