@@ -128,7 +128,9 @@ def main() -> int:
         runs = [(r.split(":")[0], 1.0 / float(r.split(":")[1])) for r in args.runs.split(",")]
         for i, (mode, Ts) in enumerate(runs):
             d = run(mode, Ts, args.seconds, args.domain_id + i, tmp, not args.no_priorities)
-            cpu_tables.append((f"{mode} {1 / Ts:.0f} Hz", d.pop("cpu_ms_per_sample")))
+            cpu = d.pop("cpu_ms_per_sample")
+            if mode == "realtime":  # per sample period of wall time: a lockstep sample has no fixed period
+                cpu_tables.append((f"{mode} {1 / Ts:.0f} Hz", cpu))
             steps = int(d.get("steps", 0))
             late = int(d.get("late", 0))
             rate = f"{1 / Ts:.0f} Hz"

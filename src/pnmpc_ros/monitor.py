@@ -10,6 +10,7 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 
 from pnmpc_core.model import RobotModel
@@ -82,8 +83,6 @@ class Monitor(Node):
         if raw is None or raw is self._decoded:
             return
         self._decoded = raw
-        from rclpy.serialization import deserialize_message
-
         msg = deserialize_message(raw, DiagnosticArray)
         self._answered = max(self._answered, m.from_stamp(msg.header.stamp) * 1e-9)
         for st in msg.status:
@@ -128,8 +127,6 @@ class Monitor(Node):
     def arrays(self) -> tuple[dict[str, np.ndarray], int]:
         """The recorded samples as ``pnmpc simulate``'s arrays, and how many samples were incomplete."""
         assert self.model is not None
-        from rclpy.serialization import deserialize_message
-
         decoded = {key: [deserialize_message(b, self.types[key]) for b in list(blobs)] for key, blobs in self.raw.items()}
         return run_arrays(self.model, decoded, self.arm)
 

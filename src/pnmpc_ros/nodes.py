@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import time
 from collections import OrderedDict, deque
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -688,11 +689,9 @@ class ControllerNode(SuiteNode):
             raise PnmpcError(f"parameter horizon: must be >= 1, got {horizon}")
         blocking = s.blocking if horizon == s.horizon else even_blocking(horizon)
         try:
-            weights = WeightSettings(**{n.split(".")[1]: float(self.get_parameter(n).value) for n in self.WEIGHTS})
-            gains = GainSettings(**{n.split(".")[1]: float(self.get_parameter(n).value) for n in self.GAINS})
-        except SettingsValueError as exc:
-            group = "weights" if exc.key in ("position", "velocity", "input") else "gains"
-            raise PnmpcError(f"parameter {group}.{exc.key}: {exc.message}") from None
+            weights, gains = self._weights_and_gains(lambda name: self.get_parameter(name).value)
+        except PnmpcError as exc:
+            raise PnmpcError(f"parameter {exc}") from None
         # Lockstep runs in simulation time: a wall-clock deadline would make it non-deterministic.
         deadline = s.deadline_s if self.mode == "realtime" else 0.0
         self.settings = dataclasses.replace(s, variant=variant, horizon=horizon, blocking=blocking, weights=weights,
@@ -728,29 +727,34 @@ class ControllerNode(SuiteNode):
             return window if window.covers(ns, self.settings.horizon + 1) else None
         return None
 
+    def _weights_and_gains(self, value: Callable[[str], Any]) -> tuple[WeightSettings, GainSettings]:
+        """The settings from the parameters' values; PnmpcError naming the one that is wrong."""
+
+        def build(cls: type, names: tuple[str, ...]) -> Any:
+            values = {}
+            for name in names:
+                v = value(name)
+                if isinstance(v, bool) or not isinstance(v, (int, float)):
+                    raise PnmpcError(f"{name}: must be a number, got {v!r}")
+                values[name.split(".")[1]] = float(v)
+            try:
+                return cls(**values)
+            except SettingsValueError as exc:
+                raise PnmpcError(f"{names[0].split('.')[0]}.{exc.key}: {exc.message}") from None
+
+        return build(WeightSettings, self.WEIGHTS), build(GainSettings, self.GAINS)
+
     def _on_parameters(self, params: list[Parameter]) -> SetParametersResult:
         """Validate weights and gains as a whole; the step applies them at the next sample."""
-        new = {p.name: p for p in params}
+        new = {p.name: p.value for p in params}
         if not any(n in new for n in self.WEIGHTS + self.GAINS):
             return SetParametersResult(successful=True)
-
-        def values(names: tuple[str, ...]) -> dict[str, float]:
-            out = {}
-            for n in names:
-                v = new[n].value if n in new else self.get_parameter(n).value
-                if isinstance(v, bool) or not isinstance(v, (int, float)):
-                    raise SettingsValueError(n.split(".")[1], f"must be a number, got {v!r}")
-                out[n.split(".")[1]] = float(v)
-            return out
-
-        group = "weights"
         try:
-            w = WeightSettings(**values(self.WEIGHTS))
-            group = "gains"
-            g = GainSettings(**values(self.GAINS))
+            w, g = self._weights_and_gains(lambda name: new[name] if name in new else self.get_parameter(name).value)
+        except PnmpcError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        try:
             self.controller.gain_matrices(g)  # the passivity settings must still admit F_s
-        except SettingsValueError as exc:
-            return SetParametersResult(successful=False, reason=f"{group}.{exc.key}: {exc.message}")
         except PnmpcError as exc:
             return SetParametersResult(successful=False, reason=f"gains: {exc}")
         self._new_weights, self._new_gains = w, g
