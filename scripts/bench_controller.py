@@ -31,12 +31,15 @@ for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import numpy as np  # noqa: E402
 
 from plant_sim.plant import PlantSettings  # noqa: E402
+from plant_sim.scenario.closed_loop import run_scenario
 from pnmpc_core.controller import ControllerSettings, PnmpcController, even_blocking  # noqa: E402
 from pnmpc_core.description import default_config_dir  # noqa: E402
-from pnmpc_core.model import RobotModel  # noqa: E402
+from pnmpc_core.model import (
+    RobotModel,  # noqa: E402
+    initial_task_pose,  # noqa: E402
+)
 from pnmpc_core.qp import INF, OsqpSolver, SolverSettings  # noqa: E402
 from pnmpc_core.reference import make_reference  # noqa: E402
-from pnmpc_ros.offline import initial_task_pose, run_scenario  # noqa: E402
 
 
 def record_states(model: RobotModel, settings: ControllerSettings, duration: float):

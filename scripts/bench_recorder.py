@@ -27,8 +27,8 @@ import yaml
 
 import pnmpc_ros  # noqa: F401  (the ROS environment)
 from pnmpc_core.description import default_config_dir
-from pnmpc_ros import topology as topo
 from pnmpc_ros.bag import BagReader, BagWriter
+from pnmpc_ros.wiring import topology as topo
 
 PUBLISHER = """
 import sys, time, pnmpc_ros, rclpy
@@ -83,7 +83,7 @@ def dds_throughput(tmp: Path, domain: int, seconds: float) -> None:
     for i, rate in enumerate((500, 2000, 5000, 10000, 20000)):
         bag = tmp / f"dds_{rate}"
         d = domain + i
-        rec = subprocess.Popen([sys.executable, "-m", "pnmpc_ros.recorder", str(bag), "--topics", "/bench", "--quiet"],
+        rec = subprocess.Popen([sys.executable, "-m", "pnmpc_ros.bag.recorder", str(bag), "--topics", "/bench", "--quiet"],
                                env=env(d), stdout=subprocess.PIPE, text=True)  # fmt: skip
         pub = subprocess.run([sys.executable, "-c", PUBLISHER, str(rate), str(seconds)], env=env(d),
                              capture_output=True, text=True, timeout=seconds + 60)  # fmt: skip
@@ -102,7 +102,7 @@ def dds_throughput(tmp: Path, domain: int, seconds: float) -> None:
 def suite_loss(tmp: Path, domain: int, seconds: float, rate_hz: float) -> None:
     from rclpy.serialization import deserialize_message
 
-    from pnmpc_ros.ros_types import message_class
+    from pnmpc_ros.bag.types import message_class
 
     bag = tmp / f"suite_realtime_{rate_hz:g}"
     cfg = default_config_dir()

@@ -36,7 +36,7 @@ def plant_diagnostics(domain: int, seconds: float, mode: str) -> subprocess.Pope
 import json, time, pnmpc_ros, rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.serialization import deserialize_message
-from pnmpc_ros import topology as topo
+from pnmpc_ros.wiring import topology as topo
 rclpy.init(); n = rclpy.create_node('bench_listener'); last = {{}}; ctl = [None]
 def cb(msg):
     last.update({{kv.key: kv.value for kv in msg.status[0].values}})

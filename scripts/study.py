@@ -22,10 +22,10 @@ from pathlib import Path
 import numpy as np
 
 from plant_sim.plant import PerturbationSettings, PlantSettings
+from plant_sim.scenario.closed_loop import run_scenario
 from pnmpc_core.controller import even_blocking, load_controller_settings
 from pnmpc_core.description import default_config_dir
 from pnmpc_core.model import RobotModel
-from pnmpc_ros.offline import run_scenario
 
 
 def mm(x: float | None) -> str:

@@ -17,12 +17,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from conftest import ros_env, wait_line
 from mcap.reader import make_reader
 
 import pnmpc_ros  # noqa: F401  (the ROS environment, before rclpy)
-from conftest import ros_env, wait_line
-from pnmpc_ros import topology as topo
 from pnmpc_ros.bag import BagError, BagReader, BagWriter
+from pnmpc_ros.wiring import topology as topo
 
 PNMPC = shutil.which("pnmpc") or str(Path(sys.executable).with_name("pnmpc"))
 HELPERS = Path(__file__).parent / "helpers"
@@ -144,7 +144,7 @@ def test_every_message_decodes_with_rosbags_and_counts_match_what_the_nodes_publ
 def _decoded_in_file_order(bag: Path, raw: list) -> list:
     from rclpy.serialization import deserialize_message
 
-    from pnmpc_ros.ros_types import message_class
+    from pnmpc_ros.bag.types import message_class
 
     return [deserialize_message(d, message_class(ty)) if t == topo.NODE_STATUS.name else None
             for t, ty, _l, _p, d in raw]  # fmt: skip

@@ -7,8 +7,8 @@ import re
 
 import numpy as np
 import pytest
+from conftest import CONFIG, write_yaml
 
-from conftest import write_yaml
 from pnmpc_core.controller import (
     ControllerSettings,
     PassivitySettings,
@@ -16,13 +16,10 @@ from pnmpc_core.controller import (
     load_controller_settings,
 )
 from pnmpc_core.errors import PnmpcError
-from pnmpc_core.model import RobotModel, task_kinematics
+from pnmpc_core.model import RobotModel, initial_task_pose, task_kinematics
 from pnmpc_core.qp import SolverSettings
 from pnmpc_core.reference import HoldReference, ReferenceSettings, make_reference
 from pnmpc_core.task_space import task_dynamics
-from pnmpc_ros.offline import initial_task_pose
-
-from conftest import CONFIG
 
 
 def _controller(model: RobotModel, **kw) -> PnmpcController:
@@ -109,8 +106,9 @@ def test_terminal_law_satisfies_the_passivity_constraint_at_random_states(model:
 
 def test_passivity_constraint_holds_on_every_applied_input_of_the_paper_transient(model: RobotModel) -> None:
     """The first 0.6 s of eq 23 from the 0.2 m offset, controller and true plant in the loop."""
-    from pnmpc_ros.offline import passivity_violations, run_scenario
     from plant_sim.plant import PlantSettings
+    from plant_sim.scenario.closed_loop import run_scenario
+    from plant_sim.scenario.metrics import passivity_violations
 
     s = load_controller_settings(CONFIG / "controller.yaml")
     # A lightly damped stage cost (velocity weight 1), under which the optimiser pushes against the

@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-
 from conftest import random_state, variant, write_yaml
+
 from plant_sim.plant import ContactSettings, Plant, PlantSettings
 from pnmpc_core import euler
 from pnmpc_core.model import RobotModel, coriolis_matrix, mass_matrix, task_kinematics

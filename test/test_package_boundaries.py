@@ -65,7 +65,7 @@ def test_ros_wheels_work_without_sourcing_a_setup_file(tmp_path) -> None:
 
 
 def test_topics_doc_matches_the_topology() -> None:
-    from pnmpc_ros.topics_doc import render
+    from pnmpc_ros.wiring.docs import render_topics as render
 
     doc = Path(__file__).resolve().parents[1] / "docs" / "topics.md"
-    assert doc.read_text() == render(), "regenerate: python -m pnmpc_ros.topics_doc > docs/topics.md"
+    assert doc.read_text() == render(), "regenerate: python -m pnmpc_ros.wiring.docs topics > docs/topics.md"

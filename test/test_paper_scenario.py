@@ -10,12 +10,12 @@ from __future__ import annotations
 import dataclasses
 
 import pytest
-
 from conftest import CONFIG
+
 from plant_sim.plant import PerturbationSettings, PlantSettings, load_plant_settings
+from plant_sim.scenario.closed_loop import run_scenario
 from pnmpc_core.controller import load_controller_settings
 from pnmpc_core.model import RobotModel
-from pnmpc_ros.offline import run_scenario
 
 DURATION = 3.0
 

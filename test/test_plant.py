@@ -6,8 +6,8 @@ import re
 
 import numpy as np
 import pytest
-
 from conftest import CONFIG, write_yaml
+
 from plant_sim.errors import PlantError
 from plant_sim.plant import (
     ContactSettings,

@@ -7,8 +7,8 @@ import re
 
 import numpy as np
 import pytest
-
 from conftest import variant, write_yaml
+
 from pnmpc_core.description import load_robot_description
 from pnmpc_core.errors import PnmpcError
 from pnmpc_core.model import RobotModel, ee_positions

@@ -17,10 +17,10 @@ import yaml
 from conftest import CONFIG, ros_env, wait_line
 
 from plant_sim.plant import load_plant_settings
+from plant_sim.scenario.closed_loop import run_scenario
 from pnmpc_core.controller import load_controller_settings
 from pnmpc_core.model import RobotModel
-from pnmpc_ros import topology as topo
-from pnmpc_ros.offline import run_scenario
+from pnmpc_ros.wiring import topology as topo
 
 PNMPC = shutil.which("pnmpc") or str(Path(sys.executable).with_name("pnmpc"))
 PROBE = Path(__file__).parent / "helpers" / "ros_probe.py"

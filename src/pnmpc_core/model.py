@@ -235,3 +235,11 @@ def momentum_world(model: RobotModel, ws: Workspace, q: np.ndarray, v: np.ndarra
     h = pin.computeCentroidalMomentum(model.pin_model, ws.data, q, v)  # at the CoM, world axes
     com = ws.data.com[0]
     return h.linear.copy(), h.angular + np.cross(com, h.linear)
+
+
+def initial_task_pose(model: RobotModel) -> np.ndarray:
+    """mu at the initial configuration: where the references start and hold."""
+    q0, v0 = model.initial_state()
+    ws = model.create_workspace()
+    task_kinematics(model, ws, q0, v0)
+    return ws.mu.copy()

@@ -60,26 +60,3 @@ def bias(model: RobotModel, y: np.ndarray, y_m: np.ndarray) -> np.ndarray:
     """d = y - y_m (eq 12), with the pose part on SO(3) where mu holds orientations."""
     n = model.layout.n_task
     return np.concatenate([task_error(model.layout, y[:n], y_m[:n]), y[n:] - y_m[n:]])
-
-
-class ControlComputer:
-    """The ADACS/RCS computer of the paper, offline: process model, bias and controller."""
-
-    def __init__(self, model: RobotModel, controller: "PnmpcController") -> None:  # noqa: F821
-        self.model = model
-        self.controller = controller
-        self.process = ProcessModel(model, controller.Ts)
-        self._prev: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self.last_bias = np.zeros(2 * model.layout.n_task)
-
-    def __call__(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        d = None
-        if self._prev is not None:
-            q_m, v_m = self.process.predict(*self._prev)
-            y_m = self.process.output(q_m, v_m)
-            y = self.process.output(q, v)
-            d = bias(self.model, y, y_m)
-            self.last_bias = d
-        out = self.controller.step(t, q, v, d)
-        self._prev = (q.copy(), v.copy(), out.tau.copy())
-        return out.tau

@@ -7,6 +7,9 @@ import argparse
 import math
 import os
 from collections.abc import Callable
+from pathlib import Path
+
+from .errors import SuiteError
 
 
 def number(kind: type, minimum: float, *, strict: bool, message: str) -> Callable[[str], float | int]:
@@ -49,3 +52,19 @@ def apply_dds_options(args: argparse.Namespace) -> None:
         os.environ["ROS_DOMAIN_ID"] = str(args.domain_id)
     if args.localhost_only:
         os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+
+
+def prepare_out(path: Path, overwrite: bool) -> Path:
+    """Create the output folder; refuse a non-empty one (nothing is overwritten by surprise)."""
+    if path.exists() and not path.is_dir():
+        raise SuiteError(f"--out {path}: exists and is not a folder")
+    if path.is_dir() and any(path.iterdir()) and not overwrite:
+        raise SuiteError(f"--out {path}: folder is not empty (pass --overwrite to replace its outputs)")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / ".pnmpc-write-test"
+        probe.write_text("")
+        probe.unlink()
+    except OSError as exc:
+        raise SuiteError(f"--out {path}: cannot write there: {exc.strerror}") from None
+    return path

@@ -13,18 +13,29 @@ import numpy as np
 
 from plant_sim.errors import PlantError
 from plant_sim.plant import PlantSettings, load_plant_settings
-from pnmpc_core.controller import ControllerSettings, even_blocking, load_controller_settings
+from plant_sim.scenario.closed_loop import CONTROLLERS, run_scenario
+from plant_sim.scenario.figures import comparison_figure
+from plant_sim.scenario.outputs import write_run
+from pnmpc_core.controller import (
+    ControllerSettings,
+    even_blocking,
+    load_controller_settings,
+)
 from pnmpc_core.description import default_config_dir
 from pnmpc_core.errors import PnmpcError
 from pnmpc_core.model import RobotModel
 
-from .argtypes import non_negative_float, positive_float, positive_int, seed
-from .bagtools import add_parsers
+from .argtypes import (
+    non_negative_float,
+    positive_float,
+    positive_int,
+    prepare_out,
+    seed,
+)
+from .bag.commands import add_parsers
 from .errors import SuiteError
-from .figures import comparison_figure
-from .offline import CONTROLLERS, run_scenario
-from .outputs import prepare_out, write_run
 from .progress import ProgressBar
+
 
 def _settings(args: argparse.Namespace) -> tuple[RobotModel, PlantSettings, ControllerSettings]:
     model = RobotModel.from_yaml(args.config)
@@ -157,11 +168,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
         return start_main(argv[1:])
     if argv[:1] == ["record"]:
-        from .recorder import main as record_main
+        from .bag.recorder import main as record_main
 
         return record_main(argv[1:])
     if argv[:1] == ["replay"]:
-        from .player import main as replay_main
+        from .bag.player import main as replay_main
 
         return replay_main(argv[1:])
     parser = build_parser()

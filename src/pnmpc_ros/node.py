@@ -25,8 +25,8 @@ from rclpy.executors import ExternalShutdownException  # noqa: E402
 from rclpy.experimental import EventsExecutor  # noqa: E402
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
 
-from pnmpc_core.errors import PnmpcError  # noqa: E402
 from plant_sim.errors import PlantError  # noqa: E402
+from pnmpc_core.errors import PnmpcError  # noqa: E402
 
 from .nodes import NODE_CLASSES  # noqa: E402
 

@@ -3,9 +3,10 @@
 import sys
 import time
 
-import pnmpc_ros  # noqa: F401  (the ROS environment, before rclpy)
 import rclpy
 from sensor_msgs.msg import JointState
+
+import pnmpc_ros  # noqa: F401  (the ROS environment, before rclpy)
 
 rate, seconds = float(sys.argv[1]), float(sys.argv[2])
 rclpy.init()

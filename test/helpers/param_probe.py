@@ -6,11 +6,12 @@ import json
 import sys
 import time
 
-import pnmpc_ros  # noqa: F401
 import rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
+
+import pnmpc_ros  # noqa: F401
 
 
 def main() -> None:

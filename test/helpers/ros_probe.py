@@ -12,7 +12,6 @@ import argparse
 import json
 import time
 
-import pnmpc_ros  # noqa: F401  (sets up the ROS environment)
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
@@ -20,8 +19,9 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 
-from pnmpc_ros import topology as topo
-from pnmpc_ros.messages import from_stamp
+import pnmpc_ros  # noqa: F401  (sets up the ROS environment)
+from pnmpc_ros.wiring import topology as topo
+from pnmpc_ros.wiring.messages import from_stamp
 
 TYPES = {
     "sensor_msgs/msg/JointState": JointState,
@@ -112,9 +112,9 @@ def main() -> None:
         due = time.monotonic() - last_batch[0] > 1.5 and rejected == 0
         if args.publish_bad_commands and due and bad_pub.get_subscription_count() > 0 and time.monotonic() - t0 > 2.0:
             last_batch[0] = time.monotonic()
-            from pnmpc_core.model import RobotModel
             from pnmpc_core.description import default_config_dir
-            from pnmpc_ros.messages import command_msg
+            from pnmpc_core.model import RobotModel
+            from pnmpc_ros.wiring.messages import command_msg
 
             layout = RobotModel.from_yaml(default_config_dir() / "robot.yaml").layout
             good = command_msg(layout, 0, [0.0] * layout.n_v)

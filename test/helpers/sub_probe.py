@@ -8,12 +8,12 @@ import json
 import signal
 import sys
 
-import pnmpc_ros  # noqa: F401  (the ROS environment)
 import rclpy
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
-from pnmpc_ros.ros_types import message_class
+import pnmpc_ros  # noqa: F401  (the ROS environment)
+from pnmpc_ros.bag.types import message_class
 
 rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
 stop = []

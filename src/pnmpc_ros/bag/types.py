@@ -5,11 +5,12 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from .bag import BagError, _split_type
+from .definitions import split_type
+from .errors import BagError
 
 
 def message_class(type_name: str) -> Any:
-    pkg, kind, name = _split_type(type_name)
+    pkg, kind, name = split_type(type_name)
     if kind != "msg":
         raise BagError(f"type {type_name}: only messages can be recorded or played")
     try:

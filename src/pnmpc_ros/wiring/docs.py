@@ -1,4 +1,4 @@
-"""Render the topology as docs/topics.md: ``python -m pnmpc_ros.topics_doc > docs/topics.md``."""
+"""Render the topology as docs/topics.md: ``python -m pnmpc_ros.wiring.docs topics > docs/topics.md``."""
 
 from __future__ import annotations
 
@@ -7,11 +7,11 @@ import sys
 from . import topology as topo
 
 
-def render() -> str:
+def render_topics() -> str:
     lines = [
         "# Nodes and topics",
         "",
-        "Generated from `src/pnmpc_ros/topology.py` (`python -m pnmpc_ros.topics_doc > docs/topics.md`);",
+        "Generated from `src/pnmpc_ros/wiring/topology.py` (`python -m pnmpc_ros.wiring.docs topics > docs/topics.md`);",
         "a test checks that this file matches it. Every type is a standard one of ROS 2 common_interfaces.",
         "",
         "## Nodes",
@@ -87,5 +87,17 @@ def render() -> str:
     return "\n".join(lines) + "\n"
 
 
+RENDERERS = {"topics": render_topics}
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if len(argv) != 1 or argv[0] not in RENDERERS:
+        print(f"usage: python -m pnmpc_ros.wiring.docs {{{','.join(RENDERERS)}}}", file=sys.stderr)
+        return 2
+    sys.stdout.write(RENDERERS[argv[0]]())
+    return 0
+
+
 if __name__ == "__main__":
-    sys.stdout.write(render())
+    sys.exit(main())

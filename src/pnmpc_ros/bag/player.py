@@ -26,11 +26,17 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 
-from . import topology as topo
-from .argtypes import add_dds_options, apply_dds_options, non_negative_float, positive_float
-from .bag import BagError, BagReader
+from ..argtypes import (
+    add_dds_options,
+    apply_dds_options,
+    non_negative_float,
+    positive_float,
+)
+from ..wiring import topology as topo
+from .errors import BagError
 from .qos import qos_from_dict
-from .ros_types import message_class
+from .reader import BagReader
+from .types import message_class
 
 #: Discovery does not report a publisher's depth, so a bag cannot hold it: the player queues
 #: this many, enough that a reliable subscriber on loopback never loses one.

@@ -21,7 +21,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from pnmpc_core.model import TaskLayout
 
-from .errors import SuiteError
+from ..errors import SuiteError
 from .topology import BASE_COMMAND_NAMES, BASE_FRAME, WORLD_FRAME
 
 

@@ -15,7 +15,8 @@ from rclpy.qos import (  # fmt: skip
     ReliabilityPolicy,
 )
 
-from .bag import INFINITE, BagError
+from .errors import BagError
+from .metadata import INFINITE
 
 _ENUMS = {"history": HistoryPolicy, "reliability": ReliabilityPolicy, "durability": DurabilityPolicy,
           "liveliness": LivelinessPolicy}  # fmt: skip

@@ -11,8 +11,9 @@ from pathlib import Path
 from pnmpc_core.description import default_config_dir
 from pnmpc_core.model import RobotModel
 
-from . import topology as topo
-from .bag import BagError, BagReader, BagSummary
+from ..wiring import topology as topo
+from .errors import BagError
+from .reader import BagReader, BagSummary
 
 
 def _human_bytes(n: int) -> str:
@@ -67,8 +68,8 @@ def decode_run(reader: BagReader, arm: str) -> dict[str, list]:
     """The bag's run topics, decoded (with the classes of this install) by run-array key."""
     from rclpy.serialization import deserialize_message
 
-    from .ros_types import message_class
-    from .run_arrays import run_topics
+    from ..wiring.run_arrays import run_topics
+    from .types import message_class
 
     wanted = run_topics(arm)
     missing = [t.name for t in wanted.values() if t.name not in reader.summary.topics]
@@ -83,9 +84,11 @@ def decode_run(reader: BagReader, arm: str) -> dict[str, list]:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from .offline import scenario_metrics
-    from .outputs import prepare_out, write_run
-    from .run_arrays import run_arrays
+    from plant_sim.scenario.metrics import scenario_metrics
+    from plant_sim.scenario.outputs import write_run
+
+    from ..argtypes import prepare_out
+    from ..wiring.run_arrays import run_arrays
 
     reader = BagReader(Path(args.bag))  # before the output folder: a bad bag leaves nothing behind
     model = RobotModel.from_yaml(args.config)

@@ -19,10 +19,10 @@ from pathlib import Path
 
 from pnmpc_core.description import default_config_dir
 
-from . import ensure_ros_environment
-from . import topology as topo
-from .errors import SuiteError
-from .topology import NODES, PLANT
+from .. import ensure_ros_environment
+from ..errors import SuiteError
+from ..wiring import topology as topo
+from ..wiring.topology import NODES, PLANT
 
 WAIT_FOR_GRAPH_S = 60.0
 STOP_GRACE_S = 5.0
@@ -98,7 +98,7 @@ class Suite:
                                                 stdin=subprocess.DEVNULL, start_new_session=True)  # fmt: skip
 
     def start_recorder(self) -> None:
-        cmd = [sys.executable, "-m", "pnmpc_ros.recorder", self.args.record, "--topics",
+        cmd = [sys.executable, "-m", "pnmpc_ros.bag.recorder", self.args.record, "--topics",
                *recorded_topics(self.args.nodes)]  # fmt: skip
         if self.args.mode == "realtime":  # below the loop's nodes, above kinematics and tools
             cmd += ["--realtime-priority", str(RECORDER_REALTIME_PRIORITY)]
@@ -152,7 +152,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         from pnmpc_core.controller import load_controller_settings
         from pnmpc_core.model import RobotModel
 
-        from .outputs import prepare_out
+        from ..argtypes import prepare_out
 
         try:
             out = prepare_out(Path(args.out), args.overwrite)
@@ -162,7 +162,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         record = RobotModel.from_yaml(default_config_dir() / "robot.yaml")
         arm = load_controller_settings(default_config_dir() / "controller.yaml").reference.arm
     if args.record:
-        from .bag import BagError, check_new_bag_dir
+        from ..bag import BagError, check_new_bag_dir
 
         try:
             check_new_bag_dir(Path(args.record))
@@ -178,7 +178,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
-    from .graph import subscribed_by
+    from ..wiring.graph import subscribed_by
     from .monitor import Monitor
 
     # SIGTERM (a service manager, `timeout`, `kill`) stops the suite as Ctrl-C does; rclpy's own

@@ -14,18 +14,17 @@ from typing import Any
 
 import numpy as np
 
-from plant_sim.plant import Measurement, Plant, PlantSettings
-from plant_sim.runner import random_initial_velocity, run, zero_controller
+from pnmpc_core.control_computer import ControlComputer
 from pnmpc_core.controller import ControllerSettings, Diagnostics, PnmpcController
-from pnmpc_core.model import RobotModel, task_kinematics
-from pnmpc_core.process_model import ControlComputer
+from pnmpc_core.model import RobotModel, initial_task_pose, task_kinematics
 from pnmpc_core.reference import make_reference
+
+from ..plant import Measurement, Plant, PlantSettings
+from ..runner import random_initial_velocity, run, zero_controller
+from .metrics import scenario_metrics
 
 CONTROLLERS = ("pnmpc", "pnmpc1", "nmpc", "passivity", "zero")
 
-#: Metrics are taken over t >= this (the paper's transient is the first ~0.5 s).
-STEADY_FROM_S = 2.0
-SETTLED_BELOW_M = 1e-3
 
 
 @dataclass
@@ -33,13 +32,6 @@ class ScenarioResult:
     arrays: dict[str, np.ndarray]
     metrics: dict[str, Any]
     wall_time_s: float
-
-
-def initial_task_pose(model: RobotModel) -> np.ndarray:
-    q0, v0 = model.initial_state()
-    ws = model.create_workspace()
-    task_kinematics(model, ws, q0, v0)
-    return ws.mu.copy()
 
 
 def run_scenario(
@@ -112,53 +104,3 @@ def run_scenario(
     metrics["realtime_factor"] = float(arrays["t"][-1] / wall) if wall > 0 else None
     metrics["tracked_arm"] = arm
     return ScenarioResult(arrays=arrays, metrics=metrics, wall_time_s=wall)
-
-
-def settling_time(t: np.ndarray, err: np.ndarray, threshold: float = SETTLED_BELOW_M) -> float | None:
-    """The first time after which err stays below threshold (None if it never settles)."""
-    above = np.nonzero(err >= threshold)[0]
-    if len(above) == 0:
-        return float(t[0])
-    if above[-1] + 1 >= len(t):
-        return None
-    return float(t[above[-1] + 1])
-
-
-def passivity_violations(arrays: dict[str, np.ndarray], rel: float = 1e-9) -> int:
-    """Samples where the imposed constraint is violated beyond ``rel`` of its terms' size."""
-    if "passivity_margin" not in arrays:
-        return 0
-    imposed = arrays["constraint_imposed"]
-    bad = arrays["passivity_margin"] < -rel * arrays["passivity_scale"]
-    return int(np.sum(bad & imposed))
-
-
-def _stats_ms(x: np.ndarray) -> dict[str, float]:
-    x = np.asarray(x) * 1e3
-    return {"median": float(np.median(x)), "p99": float(np.percentile(x, 99)), "max": float(x.max())}
-
-
-def scenario_metrics(arrays: dict[str, np.ndarray], *, controller: str) -> dict[str, Any]:
-    t = arrays["t"]
-    err = np.linalg.norm(arrays["ee_position"] - arrays["ee_reference"], axis=1)
-    steady = t >= STEADY_FROM_S - 1e-9
-    m: dict[str, Any] = {
-        "controller": controller,
-        "duration_s": float(t[-1]),
-        "samples": int(len(t)),
-        "rms_position_error_m": float(np.sqrt(np.mean(err[steady] ** 2))) if steady.any() else None,
-        "max_position_error_m": float(err[steady].max()) if steady.any() else None,
-        "initial_position_error_m": float(err[0]),
-        "settling_time_s": settling_time(t, err),
-        "passivity_violations": passivity_violations(arrays),
-        "fallback_samples": int(np.sum(arrays["fallback"])) if "fallback" in arrays else 0,
-        "saturated_samples": int(np.sum(arrays["saturated"])) if "saturated" in arrays else 0,
-        "peak_joint_torque_nm": float(np.abs(arrays["tau"][:, 6:]).max()),
-        "peak_base_force_n": float(np.abs(arrays["tau"][:, 0:3]).max()),
-        "peak_base_torque_nm": float(np.abs(arrays["tau"][:, 3:6]).max()),
-        "peak_contact_force_n": float(np.linalg.norm(arrays["contact_force"], axis=1).max()),
-    }
-    if "solve_time_s" in arrays:
-        m["solve_time_ms"] = _stats_ms(arrays["solve_time_s"])
-        m["step_time_ms"] = _stats_ms(arrays["step_time_s"])
-    return m

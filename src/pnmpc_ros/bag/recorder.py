@@ -25,12 +25,18 @@ import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
-from . import topology as topo
-from .argtypes import add_dds_options, apply_dds_options, non_negative_float, positive_float
-from .bag import COMPRESSIONS, BagError, BagWriter
+from ..argtypes import (
+    add_dds_options,
+    apply_dds_options,
+    non_negative_float,
+    positive_float,
+)
+from ..sched import set_fifo_priority
+from ..wiring import topology as topo
+from .errors import BagError
 from .qos import qos_from_endpoints, qos_to_dict
-from .ros_types import message_class
-from .sched import set_fifo_priority
+from .types import message_class
+from .writer import COMPRESSIONS, BagWriter
 
 #: Infrastructure topics left out of "everything" (name them to record them).
 EXCLUDED_BY_DEFAULT = ("/rosout", "/parameter_events")

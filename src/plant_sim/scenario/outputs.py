@@ -1,4 +1,5 @@
-"""Writing a run's outputs: the URDF, trajectory.npz, metrics.json and the figures."""
+"""Writing a run's outputs: the URDF, trajectory.npz, metrics.json and the figures, the same for
+every source of a run (``pnmpc simulate``, ``pnmpc start --out``, ``pnmpc plot``)."""
 
 from __future__ import annotations
 
@@ -9,24 +10,7 @@ import numpy as np
 
 from pnmpc_core.model import RobotModel, kinetic_energy, momentum_world
 
-from .errors import SuiteError
 from .figures import overview_figure, paper_figure, storage_figure
-
-
-def prepare_out(path: Path, overwrite: bool) -> Path:
-    """Create the output folder; refuse a non-empty one (nothing is overwritten by surprise)."""
-    if path.exists() and not path.is_dir():
-        raise SuiteError(f"--out {path}: exists and is not a folder")
-    if path.is_dir() and any(path.iterdir()) and not overwrite:
-        raise SuiteError(f"--out {path}: folder is not empty (pass --overwrite to replace its outputs)")
-    try:
-        path.mkdir(parents=True, exist_ok=True)
-        probe = path / ".pnmpc-write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as exc:
-        raise SuiteError(f"--out {path}: cannot write there: {exc.strerror}") from None
-    return path
 
 
 def conservation(model: RobotModel, q: np.ndarray, v: np.ndarray) -> dict[str, np.ndarray]:

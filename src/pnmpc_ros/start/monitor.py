@@ -13,14 +13,14 @@ from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 
+from plant_sim.scenario.metrics import scenario_metrics
 from pnmpc_core.model import RobotModel
 
-from . import messages as m
-from . import topology as topo
-from .errors import SuiteError
-from .offline import scenario_metrics
-from .ros_types import message_class
-from .run_arrays import run_arrays, run_topics
+from ..bag.types import message_class
+from ..errors import SuiteError
+from ..wiring import messages as m
+from ..wiring import topology as topo
+from ..wiring.run_arrays import run_arrays, run_topics
 
 
 def _recording_qos(topic: topo.Topic, mode: str) -> QoSProfile:
@@ -131,7 +131,7 @@ class Monitor(Node):
         return run_arrays(self.model, decoded, self.arm)
 
     def write(self, out: Path, controller: str) -> dict:
-        from .outputs import write_run
+        from plant_sim.scenario.outputs import write_run
 
         arrays, incomplete = self.arrays()
         if len(arrays["t"]) < 2:

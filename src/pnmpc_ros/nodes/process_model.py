@@ -1,0 +1,96 @@
+"""The process model node (Fig. 2B): the nominal model beside the plant, y_m and the bias d."""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+
+import numpy as np
+from sensor_msgs.msg import JointState
+
+from pnmpc_core.process_model import ProcessModel, bias
+
+from ..wiring import messages as m
+from ..wiring import topology as topo
+from .base import HISTORY, StampedStore, SuiteNode
+
+
+class ProcessModelNode(SuiteNode):
+    """Fig. 2B: the nominal model driven by the plant's input; publishes y_m and d = y - y_m.
+
+    y_m(k+1) goes out as soon as the command of sample k is in, a sample ahead of the
+    measurement it predicts: the controller forms d(k+1) itself from it and never waits on
+    this node after a measurement. d(k) follows here once y(k) arrives, for everyone else.
+    """
+
+    def __init__(self) -> None:
+        super().__init__(topo.PROCESS)
+        self.subscribe_state()
+        self.cmd = StampedStore()
+        self.sub(topo.COMMAND, JointState, self.cmd)
+        self.p_out = self.pub(topo.MODEL_OUTPUT, JointState)
+        self.p_bias = self.pub(topo.BIAS, JointState)
+        self.process = ProcessModel(self.model, self.Ts)
+        self.y_m: OrderedDict[int, tuple[np.ndarray, JointState]] = OrderedDict()  # by the stamp predicted
+        self.predicted_ns = -1  # the newest sample whose successor has been predicted
+        self.tau = np.zeros(self.layout.n_v)  # the last valid command
+        self.start_stepping()
+
+    def _step(self) -> None:
+        self._predict()
+        self._compare()
+
+    def _predict(self) -> None:
+        """y_m(k+1) from the state and the command of sample k, as soon as both are in."""
+        ready = [k for k in self.js.stamps_newest_first() if k > self.predicted_ns and self.odom.get(k) is not None]
+        if not ready:
+            return
+        if self.mode == "lockstep":  # every sample, in order
+            k = ready[-1]
+            if self.cmd.get(k) is not None:
+                self._publish_prediction(k, self.cmd.get(k))
+            return
+        k = next((k for k in ready if self.cmd.get(k) is not None), None)
+        if k is not None:
+            self._publish_prediction(k, self.cmd.get(k))
+
+    def _publish_prediction(self, k: int, cmd: JointState | None) -> None:
+        q, v = m.state_from_msgs(self.layout, self.js.get(k), self.odom.get(k))
+        try:
+            tau = self.tau if cmd is None else m.parse_command(self.layout, cmd)
+        except m.MessageError:
+            tau = self.tau  # the plant rejects it too, and holds the last valid command
+        self.tau = tau
+        y_m = self.process.output(*self.process.predict(q, v, tau))
+        n, ns = self.layout.n_task, k + self.Ts_ns
+        msg = m.task_vector_msg(self.layout, ns, y_m[:n], y_m[n:])
+        self.y_m[ns] = (y_m, msg)
+        while len(self.y_m) > HISTORY:
+            self.y_m.popitem(last=False)
+        self.predicted_ns = max(self.predicted_ns, k)
+        self.p_out.publish(msg)
+
+    def _compare(self) -> None:
+        """d(k) = y(k) - y_m(k) once y(k) is in; empty when no sample came before it."""
+        ns = self.newest_complete(self.js, self.odom)
+        if ns is None:
+            return
+        prev = ns - self.Ts_ns
+        has_prev = self.js.get(prev) is not None and self.odom.get(prev) is not None
+        if ns not in self.y_m and has_prev:
+            if self.mode == "lockstep":
+                return  # y_m(k) waits for the command of sample k - 1
+            # Realtime: that command missed its deadline, so the plant held the newest one before.
+            self._publish_prediction(prev, self.cmd.at_or_before(prev - 1))
+        q, v = m.state_from_msgs(self.layout, self.js.get(ns), self.odom.get(ns))
+        n = self.layout.n_task
+        if ns in self.y_m:
+            y_m, out = self.y_m[ns]
+            d = bias(self.model, self.process.output(q, v), y_m)
+            b = m.task_vector_msg(self.layout, ns, d[:n], d[n:])
+            self.p_bias.publish(b)
+        else:  # the first sample: nothing predicted it
+            out, b = m.task_vector_msg(self.layout, ns, None, None), m.task_vector_msg(self.layout, ns, None, None)
+            self.p_out.publish(out)
+            self.p_bias.publish(b)
+        self._outputs = [(self.p_out, out), (self.p_bias, b)]  # what a re-sent sample re-sends
+        self.done_ns = ns
