@@ -28,6 +28,7 @@ from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from plant_sim.errors import PlantError  # noqa: E402
 from pnmpc_core.errors import PnmpcError  # noqa: E402
 
+from .errors import SuiteError  # noqa: E402
 from .nodes import NODE_CLASSES  # noqa: E402
 
 
@@ -47,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         try:
             node = NODE_CLASSES[name]()
-        except (PnmpcError, PlantError, ValueError) as exc:
+        except (PnmpcError, PlantError, SuiteError, ValueError) as exc:
             print(f"{name}: refusing to start: {exc}", file=sys.stderr)
             return 2
         # The events executor dispatches a ready message in ~20 us; the single-threaded one

@@ -1,123 +1,130 @@
-"""The plant simulator node: the MuJoCo truth plant behind the actuator command and the sensors."""
+"""The plant simulator node: the MuJoCo truth plant behind the actuator command and the sensors.
+
+It stands for the robot and spacecraft hardware of the paper's Fig. 2: actuators in
+(``/pnmpc/command``), sensors and ``/clock`` out. In lockstep it advances one sample when the
+command answering its current sample has arrived; in realtime it ticks on the wall clock and
+holds the last valid command when the next one is late.
+"""
 
 from __future__ import annotations
 
+import logging
 import time
 from collections import OrderedDict, deque
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped, WrenchStamped
-from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from plant_sim.errors import PlantError
 from plant_sim.plant import Plant, load_plant_settings
 from pnmpc_core.errors import PnmpcError
+from pnmpc_core.model import TaskLayout
 
 from ..wiring import messages as m
 from ..wiring import topology as topo
 from ..wiring.graph import subscribed_by
-from .base import HISTORY, RESEND_S, TICK_S, WALL, SuiteNode
+from .base import HISTORY, RESEND_S, TICK_S, Logger, Publisher, PublisherFactory, SampleLogic, SuiteNode
 
 
-class PlantSimulator(SuiteNode):
-    """The truth plant: holds the last valid command, steps, publishes the sensors and /clock."""
+@dataclass(frozen=True)
+class PlantLoopSettings:
+    """The plant node's parameters that its logic uses (docs/parameters.md)."""
 
-    def __init__(self) -> None:
-        super().__init__(topo.PLANT)
-        self.declare_parameter("duration_s", 0.0, ParameterDescriptor(
-            description="stop stepping at this simulation time (0: never)", read_only=True))  # fmt: skip
-        self.declare_parameter("on_bad_command", "hold", ParameterDescriptor(
-            description="hold the last valid command, or safe (zero torque), when a command is rejected",
-            read_only=True))  # fmt: skip
-        self.declare_parameter("wait_for_subscribers", 0, ParameterDescriptor(
-            description="publish the first sample only once /joint_states has this many subscriptions",
-            read_only=True))  # fmt: skip
-        self.declare_parameter("wait_for_node", "", ParameterDescriptor(
-            description="publish the first sample only once this node (a recorder) subscribes to every plant topic",
-            read_only=True))  # fmt: skip
-        self.declare_parameter("clock_every", 10, ParameterDescriptor(
-            description="publish /clock every this many samples (and at the first and the last); "
-                        "every message wakes every node that uses sim time", read_only=True))  # fmt: skip
-        self.clock_every = self.get_parameter("clock_every").value
-        if not isinstance(self.clock_every, int) or self.clock_every < 1:
-            raise PnmpcError(f"parameter clock_every: must be an integer >= 1, got {self.clock_every!r}")
-        self.declare_parameter("wait_for_clock_node", "", ParameterDescriptor(
-            description="publish the first sample only once this node (the reference generator) subscribes to /clock",
-            read_only=True))  # fmt: skip
-        self.wait_for = int(self.get_parameter("wait_for_subscribers").value)
-        self.wait_for_node = str(self.get_parameter("wait_for_node").value)
-        self.wait_for_clock_node = str(self.get_parameter("wait_for_clock_node").value)
-        self.duration = float(self.get_parameter("duration_s").value)
-        self.on_bad = self.get_parameter("on_bad_command").value
-        if self.on_bad not in ("hold", "safe"):
-            raise PnmpcError(f"parameter on_bad_command: must be hold or safe, got {self.on_bad!r}")
-        if self.duration < 0 or self.wait_for < 0:
-            raise PnmpcError("parameters duration_s and wait_for_subscribers: must be >= 0")
-        settings = load_plant_settings(Path(self.get_parameter("plant_config").value))
-        self.plant = Plant(self.model.description, settings, joint_order=self.layout.joint_names)
-        ratio = self.Ts / self.plant.timestep
+    duration_s: float = 0.0  # 0: never stop
+    on_bad_command: str = "hold"  # or "safe": zero torque after a rejected command
+    clock_every: int = 10
+
+
+class PlantLogic(SampleLogic):
+    """The truth plant's loop: takes commands, steps the plant, publishes the sensors and /clock.
+
+    ``ready`` says whether the readers the start script asked for are there (the first sample
+    goes out only then); ``now`` is the monotonic wall clock, in seconds.
+    """
+
+    def __init__(
+        self,
+        layout: TaskLayout,
+        plant: Plant,
+        Ts: float,
+        mode: str,
+        settings: PlantLoopSettings,
+        pub: PublisherFactory,
+        *,
+        ready: Callable[[], bool] = lambda: True,
+        now: Callable[[], float] = time.monotonic,
+        log: Logger | None = None,
+    ) -> None:
+        super().__init__(layout, mode, m.stamp_ns(Ts))
+        self.plant = plant
+        self.Ts = Ts
+        self.settings = settings
+        self.ready = ready
+        self.now = now
+        self.log = log if log is not None else logging.getLogger(topo.PLANT)
+        ratio = Ts / plant.timestep
         self.n_sub = int(round(ratio))
         if abs(ratio - self.n_sub) > 1e-9 or self.n_sub < 1:
-            raise PnmpcError(f"sample time {self.Ts} s is not a whole multiple of the plant step {self.plant.timestep} s")
-        q0, v0 = self.model.initial_state()
-        self.plant.reset(q0, v0)
-        self.p_js = self.pub(topo.JOINT_STATES, JointState)
-        self.p_odom = self.pub(topo.BASE_ODOM, Odometry)
-        self.p_ee = [self.pub(topo.ee_pose_topic(a), PoseStamped) for a in self.layout.arm_names]
-        self.p_contact = self.pub(topo.CONTACT, WrenchStamped)
-        self.p_clock = self.pub(topo.CLOCK_TOPIC, Clock)
-        self.p_diag = self.pub(topo.PLANT_DIAGNOSTICS, DiagnosticArray)
+            raise PnmpcError(f"sample time {Ts} s is not a whole multiple of the plant step {plant.timestep} s")
+        self.p_js = pub(topo.JOINT_STATES)
+        self.p_odom = pub(topo.BASE_ODOM)
+        self.p_ee = [pub(topo.ee_pose_topic(a)) for a in layout.arm_names]
+        self.p_contact = pub(topo.CONTACT)
+        self.p_clock = pub(topo.CLOCK_TOPIC)
+        self.p_diag = pub(topo.PLANT_DIAGNOSTICS)
         self._pending: deque[JointState] = deque(maxlen=HISTORY)  # every arrival is validated and counted
         self._arrivals: deque[tuple[int, float]] = deque(maxlen=HISTORY)
         self._sent_wall: OrderedDict[int, float] = OrderedDict()  # sample stamp -> wall time it went out
         self.latencies_ms: deque[float] = deque(maxlen=100_000)
-        self.create_subscription(JointState, topo.COMMAND.name, self._store_command, topo.COMMAND.qos_for(self.mode))
         self.k = 0  # sample index
         self.counts = {"received": 0, "rejected": 0, "late": 0, "steps": 0, "overruns": 0}
         self.last_reject = ""
-        self.tau = np.zeros(self.layout.n_v)
+        self.tau = np.zeros(layout.n_v)
         self._sent_at = -1.0
         self.done = False
         self._ahead = False  # realtime: the next sample is integrated, waiting for its tick
-        self._ahead_msgs: list[tuple[Any, Any]] = []  # and its messages, built
+        self._ahead_msgs: list[tuple[Publisher, Any]] = []  # and its messages, built
         self._next_tick = 0.0  # realtime: monotonic time of the next tick, once started
-        if self.mode == "lockstep":
-            self.start_stepping()
-        self.create_timer(1.0, self._housekeeping, clock=WALL)
 
     @property
     def ns(self) -> int:
+        """The current sample's stamp."""
         return self.k * self.Ts_ns
 
-    def _store_command(self, msg: JointState) -> None:
+    def handlers(self) -> list[tuple[topo.Topic, Callable[[Any], None]]]:
+        return [(topo.COMMAND, self.on_command)]
+
+    def on_command(self, msg: JointState) -> None:
+        """Every arrival is kept to be validated and counted; then the loop moves if it can."""
         self._pending.append(msg)
-        self._arrivals.append((m.from_stamp(msg.header.stamp), time.monotonic()))
+        self._arrivals.append((m.from_stamp(msg.header.stamp), self.now()))
         if self.mode == "lockstep":
-            self._step()
+            self.step()
         else:
             self._integrate_ahead()
 
-    def _sample_msgs(self) -> list[tuple[Any, Any]]:
+    def _sample_msgs(self) -> list[tuple[Publisher, Any]]:
         """The sensors of the current sample, as (publisher, message); the state topics first."""
         ns = self.ns
         meas = self.plant.measure()
         q, v = meas.q(), meas.v()
-        msgs = [(self.p_js, m.joint_state_msg(self.layout, ns, q[7:], v[6:], self.plant.applied_tau[6:])),
-                (self.p_odom, m.odom_msg(ns, q[:7], v[:6]))]  # fmt: skip
-        if self.k % self.clock_every == 0 or self._sent_at < 0 or self.done:
+        msgs: list[tuple[Publisher, Any]] = [
+            (self.p_js, m.joint_state_msg(self.layout, ns, q[7:], v[6:], self.plant.applied_tau[6:])),
+            (self.p_odom, m.odom_msg(ns, q[:7], v[:6])),
+        ]
+        if self.k % self.settings.clock_every == 0 or self._sent_at < 0 or self.done:
             msgs.append((self.p_clock, Clock(clock=m.to_stamp(ns))))
         for i, p in enumerate(self.p_ee):
             msgs.append((p, m.pose_msg(ns, topo.WORLD_FRAME, meas.ee_position[i], meas.ee_quaternion[i])))
         msgs.append((self.p_contact, m.wrench_msg(ns, meas.contact_force)))
         return msgs
 
-    def _publish_sample(self, sampled_at: float | None = None, msgs: list[tuple[Any, Any]] | None = None) -> None:
+    def _publish_sample(self, sampled_at: float | None = None, msgs: list[tuple[Publisher, Any]] | None = None) -> None:
         """Send the current sample (``msgs``, if built ahead); ``sampled_at`` is the wall time the
         sample stands for (realtime: its tick), and latency is counted from it.
 
@@ -126,13 +133,14 @@ class PlantSimulator(SuiteNode):
         going to sleep between them (a wake-up is what costs here).
         """
         msgs = self._sample_msgs() if msgs is None else msgs
-        now = time.monotonic()
+        now = self.now()
         self._sent_wall.setdefault(self.ns, now if sampled_at is None else sampled_at)
         while len(self._sent_wall) > HISTORY:
             self._sent_wall.popitem(last=False)
         for publisher, msg in msgs:
             publisher.publish(msg)
         self._sent_at = now
+        self.done_ns = self.ns
 
     def _take_command(self) -> int | None:
         """Validate every pending command; the stamp of the last valid one, or None."""
@@ -150,7 +158,7 @@ class PlantSimulator(SuiteNode):
             except m.MessageError as exc:
                 self.counts["rejected"] += 1
                 self.last_reject = str(exc)
-                if self.on_bad == "safe":
+                if self.settings.on_bad_command == "safe":
                     self.tau = np.zeros_like(self.tau)
                 continue
             self.tau = tau
@@ -165,34 +173,34 @@ class PlantSimulator(SuiteNode):
         except PlantError as exc:
             self.done = True
             self.counts["diverged"] = 1
-            self.get_logger().error(f"{exc}; the plant stops")
-            self._housekeeping()
+            self.log.error(f"{exc}; the plant stops")
+            self.housekeeping()
             return False
         self.k += 1
         self.counts["steps"] += 1
-        if self.duration and self.ns >= m.stamp_ns(self.duration):
+        if self.settings.duration_s and self.ns >= m.stamp_ns(self.settings.duration_s):
             self.done = True
-            self.get_logger().info(f"reached t = {self.duration} s after {self.k} samples")
+            self.log.info(f"reached t = {self.settings.duration_s} s after {self.k} samples")
         return True
 
     def _started(self) -> bool:
         """Publish the first sample once the readers asked for are there."""
         if self._sent_at < 0:
-            if self.p_js.get_subscription_count() >= self.wait_for and (
-                    not self.wait_for_node or subscribed_by(self, self.wait_for_node, self._counted)) and (
-                    not self.wait_for_clock_node or subscribed_by(self, self.wait_for_clock_node, [topo.CLOCK_TOPIC.name])):
-                self._publish_sample(time.monotonic())
+            if self.ready():
+                self._publish_sample(self.now())
             return False
         return True
 
     def _resend_final(self) -> None:
         """Keep showing the final sample, so that a late joiner (the start script's monitor)
         still learns that the run reached its end."""
-        if not self.counts.get("diverged") and not self._ahead and time.monotonic() - self._sent_at > RESEND_S:
+        if not self.counts.get("diverged") and not self._ahead and self.now() - self._sent_at > RESEND_S:
             self._publish_sample()
 
-    def _step(self) -> None:
+    def step(self) -> None:
         """Lockstep: advance when the command answering the current sample has arrived."""
+        if self.mode != "lockstep":
+            return
         if self.done:
             self._resend_final()
             return
@@ -201,7 +209,7 @@ class PlantSimulator(SuiteNode):
         if self._take_command() == self.ns:
             if self._advance():
                 self._publish_sample()
-        elif time.monotonic() - self._sent_at > RESEND_S:
+        elif self.now() - self._sent_at > RESEND_S:
             self._publish_sample()  # nobody answered: a subscriber may have joined late
 
     def _integrate_ahead(self) -> None:
@@ -226,13 +234,14 @@ class PlantSimulator(SuiteNode):
         on a thread of its own and costs a second thread wake-up per tick.
         """
         if self.mode != "realtime":
-            return super().spin_timeout()
-        return min(TICK_S, max(0.0, self._next_tick - time.monotonic()))
+            return TICK_S
+        return min(TICK_S, max(0.0, self._next_tick - self.now()))
 
     def poll(self) -> None:
+        """Realtime: run the tick that is due, if one is; missed ticks are skipped and counted."""
         if self.mode != "realtime":
             return
-        now = time.monotonic()
+        now = self.now()
         if now < self._next_tick:
             return
         if self._next_tick == 0.0:
@@ -258,13 +267,55 @@ class PlantSimulator(SuiteNode):
         if self._advance():
             self._publish_sample(tick)
 
-    def _housekeeping(self) -> None:
+    def housekeeping(self) -> None:
+        """/plant/diagnostics: commands received, rejected (and why), late; steps; latency."""
         level = 1 if self.counts["rejected"] else 0
         lat = np.asarray(self.latencies_ms) if self.latencies_ms else np.zeros(1)
-        vals = list(self.counts.items()) + [
-            ("last_rejection", self.last_reject), ("t", self.ns * 1e-9),
-            ("latency_median_ms", float(np.median(lat))), ("latency_p99_ms", float(np.percentile(lat, 99))),
-            ("latency_p999_ms", float(np.percentile(lat, 99.9))), ("latency_max_ms", float(lat.max())),
-            ("latency_samples", len(self.latencies_ms)), ("mode", self.mode),
-        ]  # fmt: skip
-        self.p_diag.publish(m.diagnostics_msg(self.ns, "plant_simulator", level, "commands", vals))
+        vals = [
+            *self.counts.items(),
+            ("last_rejection", self.last_reject),
+            ("t", self.ns * 1e-9),
+            ("latency_median_ms", float(np.median(lat))),
+            ("latency_p99_ms", float(np.percentile(lat, 99))),
+            ("latency_p999_ms", float(np.percentile(lat, 99.9))),
+            ("latency_max_ms", float(lat.max())),
+            ("latency_samples", len(self.latencies_ms)),
+            ("mode", self.mode),
+        ]
+        self.p_diag.publish(m.diagnostics_msg(self.ns, topo.PLANT, level, "commands", vals))
+
+
+class PlantSimulator(SuiteNode):
+    """The rclpy adapter of :class:`PlantLogic`: the plant from the configs, the start-up wait
+    from the graph, the ticks from the spin loop and the housekeeping every second."""
+
+    def __init__(self) -> None:
+        super().__init__(topo.PLANT)
+        p = self.params
+        settings = load_plant_settings(Path(p["plant_config"]))
+        plant = Plant(self.model.description, settings, joint_order=self.layout.joint_names)
+        q0, v0 = self.model.initial_state()
+        plant.reset(q0, v0)
+        loop = PlantLoopSettings(p["duration_s"], p["on_bad_command"], p["clock_every"])
+        self.plant_logic = PlantLogic(
+            self.layout, plant, self.Ts, self.mode, loop, self.pub, ready=self._readers_there, log=self.get_logger()
+        )
+        self.wire(self.plant_logic)
+        if self.mode == "lockstep":
+            self.start_stepping()
+        self.create_timer(1.0, self.plant_logic.housekeeping, clock=self.wall)
+
+    def _readers_there(self) -> bool:
+        """Every reader the start script asked for is subscribed: nobody misses the first sample."""
+        p = self.params
+        return (
+            self._counted[topo.JOINT_STATES.name].get_subscription_count() >= p["wait_for_subscribers"]
+            and (not p["wait_for_node"] or subscribed_by(self, p["wait_for_node"], self._counted))
+            and (not p["wait_for_clock_node"] or subscribed_by(self, p["wait_for_clock_node"], [topo.CLOCK_TOPIC.name]))
+        )
+
+    def spin_timeout(self) -> float:
+        return self.plant_logic.spin_timeout()
+
+    def poll(self) -> None:
+        self.plant_logic.poll()

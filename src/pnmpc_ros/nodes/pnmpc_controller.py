@@ -1,4 +1,10 @@
-"""The PNMPC controller node: state, model output and reference in; the actuator command out."""
+"""The PNMPC controller node: state, model output and reference in; the actuator command out.
+
+The paper's controller CSCI. Each sample it forms the bias d = y - y_m from the process model's
+prediction, takes the reference window that covers its horizon, and runs the core's
+:class:`PnmpcController` step (the passivity-constrained QP around the terminal law F_s).
+Weights and gains change while running and take effect at the next sample.
+"""
 
 from __future__ import annotations
 
@@ -8,27 +14,21 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import JointState
-from trajectory_msgs.msg import JointTrajectory
 
-from pnmpc_core.controller import (
-    VARIANTS,
-    GainSettings,
-    PnmpcController,
-    WeightSettings,
-    even_blocking,
-)
+from pnmpc_core.controller import ControllerSettings, GainSettings, PnmpcController, WeightSettings, even_blocking
 from pnmpc_core.errors import PnmpcError
-from pnmpc_core.model import initial_task_pose
+from pnmpc_core.model import RobotModel, initial_task_pose
 from pnmpc_core.reference import make_reference
-from pnmpc_core.settings import SettingsValueError
 
 from ..wiring import messages as m
 from ..wiring import topology as topo
-from .base import StampedStore, SuiteNode
+from .base import PublisherFactory, StampedStore, StateLogic, SuiteNode
+from .parameters import CONTROLLER_GAINS, CONTROLLER_WEIGHTS, ParameterError, weights_and_gains
+
+#: Parsed reference windows kept (a window is parsed once, when first used).
+WINDOWS_KEPT = 4
 
 
 class SampledReference:
@@ -48,8 +48,10 @@ class SampledReference:
         i1 = i0 + len(t)
         mu, mud, mudd = self.arrays
         if i0 < 0 or i1 > len(mu):
-            raise PnmpcError(f"reference has {len(mu)} points from t = {self.start_ns * 1e-9} s; "
-                             f"the horizon needs points {i0} to {i1 - 1}")  # fmt: skip
+            raise PnmpcError(
+                f"reference has {len(mu)} points from t = {self.start_ns * 1e-9} s; "
+                f"the horizon needs points {i0} to {i1 - 1}"
+            )
         return mu[i0:i1], mud[i0:i1], mudd[i0:i1]
 
     def covers(self, ns: int, points: int) -> bool:
@@ -57,112 +59,90 @@ class SampledReference:
         return 0 <= i0 and i0 + points <= len(self.arrays[0])
 
 
-class ControllerNode(SuiteNode):
-    """The PNMPC: state, bias and reference in; actuator command and diagnostics out."""
+def controller_settings(
+    base: ControllerSettings, params: dict[str, Any], mode: str
+) -> tuple[ControllerSettings, WeightSettings, GainSettings]:
+    """The settings the node runs: the controller config with its parameters' overrides.
 
-    WEIGHTS = ("weights.position", "weights.velocity", "weights.input")
-    GAINS = ("gains.omega", "gains.zeta", "gains.null_space_damping")
+    Lockstep runs in simulation time, so the solver deadline (wall clock) is off there: it would
+    make the run non-deterministic.
+    """
+    horizon = params["horizon"]
+    blocking = base.blocking if horizon == base.horizon else even_blocking(horizon)
+    weights, gains = weights_and_gains(params.__getitem__)
+    deadline = base.deadline_s if mode == "realtime" else 0.0
+    settings = dataclasses.replace(
+        base,
+        variant=params["variant"],
+        horizon=horizon,
+        blocking=blocking,
+        weights=weights,
+        gains=gains,
+        deadline_s=deadline,
+    )
+    return settings, weights, gains
 
-    def __init__(self) -> None:
-        super().__init__(topo.CONTROLLER)
-        s = self.ctl_settings
-        self.declare_parameter("variant", s.variant, ParameterDescriptor(
-            description="pnmpc | pnmpc1 | nmpc | passivity", read_only=True))  # fmt: skip
-        self.declare_parameter("horizon", s.horizon, ParameterDescriptor(
-            description="prediction horizon Np, in samples", read_only=True))  # fmt: skip
-        for name in self.WEIGHTS:
-            self.declare_parameter(name, float(getattr(s.weights, name.split(".")[1])),
-                                   ParameterDescriptor(description=f"cost weight ({name}), takes effect next sample"))  # fmt: skip
-        for name, text in zip(self.GAINS, ("omega of F_s (rad/s)", "damping ratio zeta of F_s",
-                                           "null-space damping k_N (1/s)")):  # fmt: skip
-            self.declare_parameter(name, float(getattr(s.gains, name.split(".")[1])),
-                                   ParameterDescriptor(description=f"{text}, takes effect next sample"))  # fmt: skip
-        variant = self.get_parameter("variant").value
-        horizon = int(self.get_parameter("horizon").value)
-        if variant not in VARIANTS:
-            raise PnmpcError(f"parameter variant: must be one of {list(VARIANTS)}, got {variant!r}")
-        if horizon < 1:
-            raise PnmpcError(f"parameter horizon: must be >= 1, got {horizon}")
-        blocking = s.blocking if horizon == s.horizon else even_blocking(horizon)
-        try:
-            weights, gains = self._weights_and_gains(lambda name: self.get_parameter(name).value)
-        except PnmpcError as exc:
-            raise PnmpcError(f"parameter {exc}") from None
-        # Lockstep runs in simulation time: a wall-clock deadline would make it non-deterministic.
-        deadline = s.deadline_s if self.mode == "realtime" else 0.0
-        self.settings = dataclasses.replace(s, variant=variant, horizon=horizon, blocking=blocking, weights=weights,
-                                            gains=gains, deadline_s=deadline)  # fmt: skip
-        self.controller = PnmpcController(self.model, self.settings, make_reference(
-            self.settings.reference, self.layout, initial_task_pose(self.model)))  # fmt: skip
-        self.add_on_set_parameters_callback(self._on_parameters)
-        self.subscribe_state()
+
+class ControllerLogic(StateLogic):
+    """The PNMPC on the suite's samples.
+
+    In lockstep a sample is answered once its state, its model output y_m and a reference
+    window covering its horizon are all in, in order. In realtime the newest state is answered at
+    once: without its y_m the bias estimate is held (``bias_held``), and without a covering
+    window the sample is skipped (``reference_short``) and the plant holds its command.
+    """
+
+    def __init__(self, model: RobotModel, settings: ControllerSettings, mode: str, pub: PublisherFactory) -> None:
+        super().__init__(model.layout, mode, m.stamp_ns(settings.sample_time_s))
+        self.settings = settings
+        self.controller = PnmpcController(
+            model, settings, make_reference(settings.reference, self.layout, initial_task_pose(model))
+        )
         self.ym_store, self.ref_store = StampedStore(), StampedStore()
-        self.sub(topo.MODEL_OUTPUT, JointState, self.ym_store)
-        self.sub(topo.REFERENCE_TOPIC, JointTrajectory, self.ref_store)
         self._windows: OrderedDict[int, SampledReference] = OrderedDict()  # parsed once, by start stamp
         self.fallbacks = 0
         self.bias_held = 0  # realtime: samples whose y_m was not in, so the bias estimate was held
         self.reference_short = 0  # realtime: samples skipped because no reference window covered them
-        self.p_cmd = self.pub(topo.COMMAND, JointState)
-        self.p_diag = self.pub(topo.DIAGNOSTICS, DiagnosticArray)
+        self.p_cmd = pub(topo.COMMAND)
+        self.p_diag = pub(topo.DIAGNOSTICS)
         self._new_weights: WeightSettings | None = None
         self._new_gains: GainSettings | None = None
-        self.start_stepping()
+        self._pos = self.layout.ee_position_slice(self.layout.arm_index(settings.reference.arm))
 
-    def _reference_for(self, ns: int) -> SampledReference | None:
-        """The newest window that holds this sample's whole horizon."""
+    def handlers(self) -> list[tuple[topo.Topic, Callable[[Any], None]]]:
+        return [
+            *super().handlers(),
+            (topo.MODEL_OUTPUT, self.stored(self.ym_store)),
+            (topo.REFERENCE_TOPIC, self.stored(self.ref_store)),
+        ]
+
+    def reference_for(self, ns: int) -> SampledReference | None:
+        """The newest window that holds this sample's whole horizon (None if the newest window
+        stamped at or before the sample does not)."""
         for start in self.ref_store.stamps_newest_first():
             if start > ns:
                 continue
             if start not in self._windows:
-                self._windows[start] = SampledReference(start, self.Ts_ns,
-                                                        *m.parse_reference(self.layout, self.ref_store.get(start)))  # fmt: skip
-                while len(self._windows) > 4:
+                self._windows[start] = SampledReference(
+                    start, self.Ts_ns, *m.parse_reference(self.layout, self.ref_store.get(start))
+                )
+                while len(self._windows) > WINDOWS_KEPT:
                     self._windows.popitem(last=False)
             window = self._windows[start]
             return window if window.covers(ns, self.settings.horizon + 1) else None
         return None
 
-    def _weights_and_gains(self, value: Callable[[str], Any]) -> tuple[WeightSettings, GainSettings]:
-        """The settings from the parameters' values; PnmpcError naming the one that is wrong."""
+    def request(self, weights: WeightSettings, gains: GainSettings) -> None:
+        """New weights and gains (already validated), applied at the next sample."""
+        self._new_weights, self._new_gains = weights, gains
 
-        def build(cls: type, names: tuple[str, ...]) -> Any:
-            values = {}
-            for name in names:
-                v = value(name)
-                if isinstance(v, bool) or not isinstance(v, (int, float)):
-                    raise PnmpcError(f"{name}: must be a number, got {v!r}")
-                values[name.split(".")[1]] = float(v)
-            try:
-                return cls(**values)
-            except SettingsValueError as exc:
-                raise PnmpcError(f"{names[0].split('.')[0]}.{exc.key}: {exc.message}") from None
-
-        return build(WeightSettings, self.WEIGHTS), build(GainSettings, self.GAINS)
-
-    def _on_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        """Validate weights and gains as a whole; the step applies them at the next sample."""
-        new = {p.name: p.value for p in params}
-        if not any(n in new for n in self.WEIGHTS + self.GAINS):
-            return SetParametersResult(successful=True)
-        try:
-            w, g = self._weights_and_gains(lambda name: new[name] if name in new else self.get_parameter(name).value)
-        except PnmpcError as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
-        try:
-            self.controller.gain_matrices(g)  # the passivity settings must still admit F_s
-        except PnmpcError as exc:
-            return SetParametersResult(successful=False, reason=f"gains: {exc}")
-        self._new_weights, self._new_gains = w, g
-        return SetParametersResult(successful=True)
-
-    def _step(self) -> None:
+    def step(self) -> None:
         if self.mode == "lockstep":  # exact: this sample's model output and reference
             state = self.next_state(self.ym_store)
             if state is None:
                 return
             ns, q, v = state
-            reference = self._reference_for(ns)
+            reference = self.reference_for(ns)
             if reference is None:
                 return  # its window is on the way
             ym_msg = self.ym_store.get(ns)
@@ -171,7 +151,7 @@ class ControllerNode(SuiteNode):
             if state is None:
                 return
             ns, q, v = state
-            reference = self._reference_for(ns)
+            reference = self.reference_for(ns)
             if reference is None:
                 self.reference_short += 1  # no window covers this sample: the plant holds its command
                 return
@@ -192,15 +172,55 @@ class ControllerNode(SuiteNode):
         self.p_cmd.publish(cmd)
         dg = out.diagnostics
         self.fallbacks += bool(dg.fallback)
-        pos = self.layout.ee_position_slice(self.layout.arm_index(self.settings.reference.arm))
-        vals = [("V", dg.V), ("supply_rate", dg.supply_rate), ("passivity_margin", dg.passivity_margin),
-                ("passivity_scale", dg.passivity_scale), ("constraint_imposed", dg.constraint_imposed),
-                ("status", dg.status), ("iterations", dg.iterations), ("solve_time_ms", 1e3 * dg.solve_time_s),
-                ("step_time_ms", 1e3 * dg.step_time_s), ("fallback", dg.fallback),
-                ("fallback_reason", dg.fallback_reason), ("position_error_m", float(np.linalg.norm(out.e[pos]))),
-                ("fallbacks", self.fallbacks), ("bias_held", self.bias_held),
-                ("reference_short", self.reference_short)]  # fmt: skip
-        diag = m.diagnostics_msg(ns, "pnmpc_controller", 1 if dg.fallback else 0, dg.status, vals)
+        vals = [
+            ("V", dg.V),
+            ("supply_rate", dg.supply_rate),
+            ("passivity_margin", dg.passivity_margin),
+            ("passivity_scale", dg.passivity_scale),
+            ("constraint_imposed", dg.constraint_imposed),
+            ("status", dg.status),
+            ("iterations", dg.iterations),
+            ("solve_time_ms", 1e3 * dg.solve_time_s),
+            ("step_time_ms", 1e3 * dg.step_time_s),
+            ("fallback", dg.fallback),
+            ("fallback_reason", dg.fallback_reason),
+            ("position_error_m", float(np.linalg.norm(out.e[self._pos]))),
+            ("fallbacks", self.fallbacks),
+            ("bias_held", self.bias_held),
+            ("reference_short", self.reference_short),
+            ("variant", self.settings.variant),
+        ]
+        diag = m.diagnostics_msg(ns, topo.CONTROLLER, 1 if dg.fallback else 0, dg.status, vals)
         self.p_diag.publish(diag)
         self._outputs = [(self.p_cmd, cmd), (self.p_diag, diag)]
         self.done_ns = ns
+
+
+class ControllerNode(SuiteNode):
+    """The rclpy adapter of :class:`ControllerLogic`, with weights and gains settable while running."""
+
+    RUNTIME = tuple(p.name for p in CONTROLLER_WEIGHTS + CONTROLLER_GAINS)
+
+    def __init__(self) -> None:
+        super().__init__(topo.CONTROLLER)
+        settings, _, _ = controller_settings(self.ctl_settings, self.params, self.mode)
+        self.settings = settings
+        self.controller_logic = ControllerLogic(self.model, settings, self.mode, self.pub)
+        self.add_on_set_parameters_callback(self._on_parameters)
+        self.wire(self.controller_logic)
+        self.start_stepping()
+
+    def _on_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        """Validate weights and gains as a whole; the step applies them at the next sample."""
+        new = {p.name: p.value for p in params}
+        if not any(n in new for n in self.RUNTIME):
+            return SetParametersResult(successful=True)
+        try:
+            w, g = weights_and_gains(lambda name: new[name] if name in new else self.get_parameter(name).value)
+            self.controller_logic.controller.gain_matrices(g)  # the passivity settings must still admit F_s
+        except ParameterError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        except (PnmpcError, ArithmeticError) as exc:
+            return SetParametersResult(successful=False, reason=f"gains: {exc}")
+        self.controller_logic.request(w, g)
+        return SetParametersResult(successful=True)

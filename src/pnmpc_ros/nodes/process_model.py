@@ -1,41 +1,45 @@
-"""The process model node (Fig. 2B): the nominal model beside the plant, y_m and the bias d."""
+"""The process model node (Fig. 2B): the nominal model beside the plant, y_m and the bias d.
+
+y_m(k+1) goes out as soon as the command of sample k is in, a sample ahead of the measurement it
+predicts: the controller forms d(k+1) itself from it and never waits on this node after a
+measurement. d(k) = y(k) - y_m(k) (eq 12) follows here once y(k) arrives, for everyone else.
+"""
 
 from __future__ import annotations
 
 from collections import OrderedDict
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 from sensor_msgs.msg import JointState
 
+from pnmpc_core.model import RobotModel
 from pnmpc_core.process_model import ProcessModel, bias
 
 from ..wiring import messages as m
 from ..wiring import topology as topo
-from .base import HISTORY, StampedStore, SuiteNode
+from .base import HISTORY, PublisherFactory, StampedStore, StateLogic, SuiteNode
 
 
-class ProcessModelNode(SuiteNode):
-    """Fig. 2B: the nominal model driven by the plant's input; publishes y_m and d = y - y_m.
+class ProcessModelLogic(StateLogic):
+    """The nominal model driven by the plant's input: y_m a sample ahead, and d."""
 
-    y_m(k+1) goes out as soon as the command of sample k is in, a sample ahead of the
-    measurement it predicts: the controller forms d(k+1) itself from it and never waits on
-    this node after a measurement. d(k) follows here once y(k) arrives, for everyone else.
-    """
-
-    def __init__(self) -> None:
-        super().__init__(topo.PROCESS)
-        self.subscribe_state()
+    def __init__(self, model: RobotModel, Ts: float, mode: str, pub: PublisherFactory) -> None:
+        super().__init__(model.layout, mode, m.stamp_ns(Ts))
+        self.model = model
         self.cmd = StampedStore()
-        self.sub(topo.COMMAND, JointState, self.cmd)
-        self.p_out = self.pub(topo.MODEL_OUTPUT, JointState)
-        self.p_bias = self.pub(topo.BIAS, JointState)
-        self.process = ProcessModel(self.model, self.Ts)
+        self.p_out = pub(topo.MODEL_OUTPUT)
+        self.p_bias = pub(topo.BIAS)
+        self.process = ProcessModel(model, Ts)
         self.y_m: OrderedDict[int, tuple[np.ndarray, JointState]] = OrderedDict()  # by the stamp predicted
         self.predicted_ns = -1  # the newest sample whose successor has been predicted
         self.tau = np.zeros(self.layout.n_v)  # the last valid command
-        self.start_stepping()
 
-    def _step(self) -> None:
+    def handlers(self) -> list[tuple[topo.Topic, Callable[[Any], None]]]:
+        return [*super().handlers(), (topo.COMMAND, self.stored(self.cmd))]
+
+    def step(self) -> None:
         self._predict()
         self._compare()
 
@@ -49,9 +53,9 @@ class ProcessModelNode(SuiteNode):
             if self.cmd.get(k) is not None:
                 self._publish_prediction(k, self.cmd.get(k))
             return
-        k = next((k for k in ready if self.cmd.get(k) is not None), None)
-        if k is not None:
-            self._publish_prediction(k, self.cmd.get(k))
+        k_ready = next((k for k in ready if self.cmd.get(k) is not None), None)
+        if k_ready is not None:
+            self._publish_prediction(k_ready, self.cmd.get(k_ready))
 
     def _publish_prediction(self, k: int, cmd: JointState | None) -> None:
         q, v = m.state_from_msgs(self.layout, self.js.get(k), self.odom.get(k))
@@ -94,3 +98,12 @@ class ProcessModelNode(SuiteNode):
             self.p_bias.publish(b)
         self._outputs = [(self.p_out, out), (self.p_bias, b)]  # what a re-sent sample re-sends
         self.done_ns = ns
+
+
+class ProcessModelNode(SuiteNode):
+    """The rclpy adapter of :class:`ProcessModelLogic`."""
+
+    def __init__(self) -> None:
+        super().__init__(topo.PROCESS)
+        self.wire(ProcessModelLogic(self.model, self.Ts, self.mode, self.pub))
+        self.start_stepping()

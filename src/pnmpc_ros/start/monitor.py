@@ -32,8 +32,10 @@ def _recording_qos(topic: topo.Topic, mode: str) -> QoSProfile:
 
 
 class Monitor(Node):
-    def __init__(self, expected: set[str], record: RobotModel | None = None, arm: str = "left",
-                 mode: str = "lockstep") -> None:  # fmt: skip
+    def __init__(
+        self, expected: set[str], model: RobotModel | None = None, arm: str = "left", mode: str = "lockstep"
+    ) -> None:
+        """Watch the nodes ``expected``; with a ``model``, also record the run to write it (--out)."""
         super().__init__("pnmpc_start_monitor")
         self.expected = expected
         self.sim_time = 0.0
@@ -41,7 +43,8 @@ class Monitor(Node):
         self.diag: dict[str, str] = {}
         self.fallbacks = 0
         self.samples = 0
-        self.model = record
+        self.model = model
+        self.variant = ""  # the controller's, as its diagnostics say
         self.arm = arm
         self.raw: dict[str, list[bytes]] = {}
         self.types: dict[str, type] = {}
@@ -52,7 +55,7 @@ class Monitor(Node):
         self._decoded: bytes | None = None
         self.create_subscription(DiagnosticArray, topo.DIAGNOSTICS.name, self._on_diag, topo.DIAGNOSTICS.qos_for(mode),
                                  raw=True)  # fmt: skip
-        if record is not None:
+        if model is not None:
             # Serialized subscriptions: a callback only appends bytes, decoded after the run.
             def keep(key: str):  # noqa: ANN202
                 store = self.raw.setdefault(key, [])
@@ -88,6 +91,7 @@ class Monitor(Node):
         for st in msg.status:
             self.diag = {kv.key: kv.value for kv in st.values}
             self.fallbacks = int(self.diag.get("fallbacks", self.fallbacks))
+            self.variant = self.diag.get("variant", self.variant)
 
     def matched(self, nodes: set[str]) -> bool:
         """Are the monitor's subscriptions matched to every topic that ``nodes`` publish, and,

@@ -17,9 +17,13 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
+import yaml
+
+from pnmpc_core.controller import VARIANTS
 from pnmpc_core.description import default_config_dir
 
 from .. import ensure_ros_environment
+from ..argtypes import add_dds_options, apply_dds_options, non_negative_float
 from ..errors import SuiteError
 from ..wiring import topology as topo
 from ..wiring.topology import NODES, PLANT
@@ -31,22 +35,31 @@ DEATH_GRACE_S = 0.5
 
 def build_parser() -> argparse.ArgumentParser:
     cfg = default_config_dir()
-    ap = argparse.ArgumentParser(prog="pnmpc start", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="pnmpc start", description=(__doc__ or "").splitlines()[0])
     ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
-    ap.add_argument("--duration", type=float, default=10.0, help="simulated seconds; 0 runs until Ctrl-C")
-    ap.add_argument("--controller", choices=("pnmpc", "pnmpc1", "nmpc", "passivity"), default=None,
-                    help="override the params file's variant")  # fmt: skip
-    ap.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: the environment's, else 0)")
-    ap.add_argument("--localhost-only", action="store_true", help="limit DDS discovery to this machine")
-    ap.add_argument("--nodes", nargs="+", choices=NODES, default=list(NODES),
-                    help="start only these nodes (the others run on other hosts)")  # fmt: skip
+    ap.add_argument(
+        "--duration", type=non_negative_float, default=10.0, help="simulated seconds; 0 runs until Ctrl-C"
+    )
+    ap.add_argument("--controller", choices=VARIANTS, default=None, help="override the params file's variant")
+    add_dds_options(ap)
+    ap.add_argument(
+        "--nodes", nargs="+", choices=NODES, default=list(NODES), help="start only these nodes (the others run on other hosts)"
+    )
     ap.add_argument("--params-file", default=str(cfg / "suite.yaml"), help="ROS 2 params file")
     ap.add_argument("--quiet", action="store_true", help="no status line")
-    ap.add_argument("--out", default=None, help="record the run and write trajectory.npz, metrics.json and "
-                    "the figures of `pnmpc simulate` to this folder (must be empty)")  # fmt: skip
+    ap.add_argument(
+        "--out",
+        default=None,
+        help="record the run and write trajectory.npz, metrics.json and the figures of `pnmpc simulate` to this "
+        "folder (must be empty)",
+    )
     ap.add_argument("--overwrite", action="store_true", help="allow a non-empty --out")
-    ap.add_argument("--record", default=None, metavar="BAG_DIR",
-                    help="record every topic of the started nodes to this rosbag2 MCAP bag (must not exist)")  # fmt: skip
+    ap.add_argument(
+        "--record",
+        default=None,
+        metavar="BAG_DIR",
+        help="record every topic of the started nodes to this rosbag2 MCAP bag (must not exist)",
+    )
     return ap
 
 
@@ -82,14 +95,37 @@ def _node_command(name: str, args: argparse.Namespace) -> list[str]:
     return cmd
 
 
+def params_file_values(path: Path, node: str) -> dict[str, object]:
+    """The parameters that ``path`` gives ``node``, as rcl resolves a params file: the node's own
+    section over the ``/**`` wildcard's, nested keys joined with dots (``weights.position``)."""
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
+        raise SuiteError(f"--params-file {path}: cannot read it: {exc}") from None
+    if not isinstance(doc, dict):
+        raise SuiteError(f"--params-file {path}: not a ROS 2 params file (no node sections)")
+
+    def flat(d: object, prefix: str = "") -> dict[str, object]:
+        if not isinstance(d, dict):
+            return {}
+        out: dict[str, object] = {}
+        for k, v in d.items():
+            key = f"{prefix}{k}"
+            out.update(flat(v, key + ".") if isinstance(v, dict) else {key: v})
+        return out
+
+    values: dict[str, object] = {}
+    for section in ("/**", node, f"/{node}"):
+        body = doc.get(section)
+        if isinstance(body, dict):
+            values.update(flat(body.get("ros__parameters")))
+    return values
+
+
 class Suite:
     def __init__(self, args: argparse.Namespace) -> None:
         self.args = args
-        self.env = dict(os.environ)
-        if args.domain_id is not None:
-            self.env["ROS_DOMAIN_ID"] = str(args.domain_id)
-        if args.localhost_only:
-            self.env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+        self.env = dict(os.environ)  # with the DDS options applied
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
 
     def start(self, names: Sequence[str]) -> None:
@@ -137,30 +173,34 @@ def _interrupt(signum: int, _frame: object) -> None:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if not Path(args.params_file).is_file():
+    params_file = Path(args.params_file)
+    if not params_file.is_file():
         print(f"pnmpc start: error: --params-file {args.params_file}: no such file", file=sys.stderr)
         return 2
-    if args.duration < 0:
-        print("pnmpc start: error: --duration must be >= 0", file=sys.stderr)
-        return 2
-    if args.domain_id is not None and not 0 <= args.domain_id <= 232:
-        print("pnmpc start: error: --domain-id must be in 0..232", file=sys.stderr)
-        return 2
     out = None
-    record = None
+    run_model = None  # the robot the recorded run (--out) is read with
+    arm = "left"
+    variant = args.controller
     if args.out:
         from pnmpc_core.controller import load_controller_settings
+        from pnmpc_core.errors import PnmpcError
         from pnmpc_core.model import RobotModel
 
         from ..argtypes import prepare_out
 
         try:
             out = prepare_out(Path(args.out), args.overwrite)
-        except SuiteError as exc:
+            # The configs the nodes load: the plant's robot, the controller's settings and variant.
+            plant_params = params_file_values(params_file, PLANT)
+            ctl_params = params_file_values(params_file, topo.CONTROLLER)
+            cfg = default_config_dir()
+            run_model = RobotModel.from_yaml(Path(str(plant_params.get("robot_config", cfg / "robot.yaml"))))
+            ctl = load_controller_settings(Path(str(ctl_params.get("controller_config", cfg / "controller.yaml"))))
+        except (SuiteError, PnmpcError) as exc:
             print(f"pnmpc start: error: {exc}", file=sys.stderr)
             return 2
-        record = RobotModel.from_yaml(default_config_dir() / "robot.yaml")
-        arm = load_controller_settings(default_config_dir() / "controller.yaml").reference.arm
+        arm = ctl.reference.arm
+        variant = variant or str(ctl_params.get("variant", ctl.variant))
     if args.record:
         from ..bag import BagError, check_new_bag_dir
 
@@ -169,8 +209,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         except BagError as exc:
             print(f"pnmpc start: error: --record: {exc}", file=sys.stderr)
             return 2
+    apply_dds_options(args)
     suite = Suite(args)
-    os.environ.update({k: v for k, v in suite.env.items() if k.startswith("ROS_")})
     ensure_ros_environment()
     import threading
 
@@ -187,7 +227,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, _interrupt)
     signal.signal(signal.SIGHUP, _interrupt)
     # The monitor exists before the nodes do, so that the plant's first samples find it matched.
-    monitor = Monitor(set(args.nodes), record, arm if record is not None else "left", mode=args.mode)
+    monitor = Monitor(set(args.nodes), run_model, arm, mode=args.mode)
     # The plant starts last: when it publishes its first sample, every other local node (and, when
     # recording, each of the monitor's subscriptions to their topics) is already matched.
     others = [n for n in args.nodes if n != PLANT]
@@ -264,7 +304,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print("\n" + monitor.status_line(), flush=True)
         if out is not None and code == 0:
             try:
-                metrics = monitor.write(out, args.controller or "pnmpc")
+                metrics = monitor.write(out, monitor.variant or variant or "pnmpc")
                 print(f"wrote {out}: trajectory.npz, metrics.json and figures ({metrics['samples']} samples, "
                       f"{metrics['incomplete_samples']} incomplete)", flush=True)  # fmt: skip
             except SuiteError as exc:  # the rest of the shutdown still runs
