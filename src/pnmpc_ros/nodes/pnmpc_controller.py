@@ -117,20 +117,23 @@ class ControllerLogic(StateLogic):
         ]
 
     def reference_for(self, ns: int) -> SampledReference | None:
-        """The newest window that holds this sample's whole horizon (None if the newest window
-        stamped at or before the sample does not)."""
-        for start in self.ref_store.stamps_newest_first():
-            if start > ns:
-                continue
-            if start not in self._windows:
-                self._windows[start] = SampledReference(
-                    start, self.Ts_ns, *m.parse_reference(self.layout, self.ref_store.get(start))
-                )
-                while len(self._windows) > WINDOWS_KEPT:
-                    self._windows.popitem(last=False)
-            window = self._windows[start]
-            return window if window.covers(ns, self.settings.horizon + 1) else None
-        return None
+        """The newest window that holds this sample's whole horizon, or None.
+
+        The newest window stamped at or before the sample is the only candidate: every window
+        has the same length, so an older one ends earlier. Newest means by stamp, not by
+        arrival (a replay may deliver windows out of order).
+        """
+        start = max((s for s in self.ref_store.stamps_newest_first() if s <= ns), default=None)
+        if start is None:
+            return None
+        if start not in self._windows:
+            self._windows[start] = SampledReference(
+                start, self.Ts_ns, *m.parse_reference(self.layout, self.ref_store.get(start))
+            )
+            while len(self._windows) > WINDOWS_KEPT:
+                self._windows.popitem(last=False)
+        window = self._windows[start]
+        return window if window.covers(ns, self.settings.horizon + 1) else None
 
     def request(self, weights: WeightSettings, gains: GainSettings) -> None:
         """New weights and gains (already validated), applied at the next sample."""

@@ -48,9 +48,10 @@ class ProcessModelLogic(StateLogic):
         ready = [k for k in self.js.stamps_newest_first() if k > self.predicted_ns and self.odom.get(k) is not None]
         if not ready:
             return
-        if self.mode == "lockstep":  # every sample, in order
-            k = ready[-1]
-            if self.cmd.get(k) is not None:
+        if self.mode == "lockstep":  # every sample, in order, as far as the commands go
+            for k in reversed(ready):
+                if self.cmd.get(k) is None:
+                    return
                 self._publish_prediction(k, self.cmd.get(k))
             return
         k_ready = next((k for k in ready if self.cmd.get(k) is not None), None)
