@@ -336,7 +336,7 @@ def test_a_sample_is_the_same_point_in_every_window_that_holds_it(model, setting
         ("weights.input", 0.0, "parameter weights.input: must be positive"),
         ("gains.omega", float("nan"), "parameter gains.omega: must be finite"),
         ("gains.zeta", float("inf"), "parameter gains.zeta: must be finite"),
-        ("gains.null_space_damping", "fast", "parameter gains.null_space_damping: must be a number"),
+        ("gains.null_space_damping", "fast", "parameter gains.null_space_damping: must be of type float"),
     ],
 )
 def test_runtime_weights_and_gains_are_refused_naming_the_parameter(settings, name, value, message) -> None:

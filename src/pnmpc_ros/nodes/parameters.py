@@ -122,26 +122,31 @@ PLANT: tuple[Param, ...] = (
 )
 
 
-def _weight(name: str, text: str) -> Param:
+def _weight(name: str, text: str, check: Check) -> Param:
     group, key = name.split(".")
     return Param(name, float, lambda ctx: float(getattr(getattr(_settings(ctx), group), key)),
-                 f"{text}; takes effect at the next sample", read_only=False,
+                 f"{text}; takes effect at the next sample", read_only=False, check=check,
                  default_doc=f"controller_config's {name}")
 
 
+_AT_LEAST_0 = Check(">= 0", lambda v, _c: v >= 0)
+_POSITIVE = Check("positive", lambda v, _c: v > 0)
+
+
 CONTROLLER_WEIGHTS: tuple[Param, ...] = (
-    _weight("weights.position", "cost weight on the position error, in the storage function's metric (>= 0)"),
-    _weight("weights.velocity", "cost weight on the velocity error, in the storage function's metric (>= 0)"),
-    _weight("weights.input", "cost weight on du, in the metric of Lambda0^-1 (> 0: the QP stays strictly convex)"),
+    _weight("weights.position", "cost weight on the position error, in the storage function's metric", _AT_LEAST_0),
+    _weight("weights.velocity", "cost weight on the velocity error, in the storage function's metric", _AT_LEAST_0),
+    _weight("weights.input", "cost weight on du, in the metric of Lambda0^-1 (W > 0 keeps the QP strictly convex)",
+            _POSITIVE),
 )
 CONTROLLER_GAINS: tuple[Param, ...] = (
-    _weight("gains.omega", "omega of F_s, rad/s (> 0; the passivity settings must still admit F_s)"),
-    _weight("gains.zeta", "damping ratio zeta of F_s (> 0)"),
-    _weight("gains.null_space_damping", "null-space damping k_N, 1/s (> 0)"),
+    _weight("gains.omega", "omega of F_s, rad/s (the passivity settings must still admit F_s)", _POSITIVE),
+    _weight("gains.zeta", "damping ratio zeta of F_s", _POSITIVE),
+    _weight("gains.null_space_damping", "null-space damping k_N, 1/s", _POSITIVE),
 )
 
 CONTROLLER: tuple[Param, ...] = (
-    Param("variant", str, lambda ctx: _settings(ctx).variant, "the controller: " + " | ".join(VARIANTS),
+    Param("variant", str, lambda ctx: _settings(ctx).variant, "the controller: " + ", ".join(VARIANTS),
           check=_one_of(*VARIANTS), default_doc="controller_config's variant"),
     Param("horizon", int, lambda ctx: _settings(ctx).horizon, "prediction horizon Np, in samples",
           check=_int_range(1), default_doc="controller_config's horizon"),
@@ -183,14 +188,7 @@ def weights_and_gains(value: Callable[[str], Any]) -> tuple[WeightSettings, Gain
     ParameterError naming the parameter that is wrong (at start-up and for ``ros2 param set``)."""
 
     def build(cls: type[WeightSettings] | type[GainSettings], params: tuple[Param, ...]) -> Any:
-        values = {}
-        for p in params:
-            v = value(p.name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise ParameterError(f"parameter {p.name}: must be a number, got {v!r}")
-            if not math.isfinite(v):
-                raise ParameterError(f"parameter {p.name}: must be finite, got {v!r}")
-            values[p.name.split(".")[1]] = float(v)
+        values = {p.name.split(".")[1]: p.validate(value(p.name), {}) for p in params}
         try:
             return cls(**values)
         except SettingsValueError as exc:

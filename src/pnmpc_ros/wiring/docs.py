@@ -1,9 +1,12 @@
-"""Render the topology as docs/topics.md: ``python -m pnmpc_ros.wiring.docs topics > docs/topics.md``."""
+"""The wiring, rendered: the topology as docs/topics.md and the parameter schemas as
+docs/parameters.md (``python -m pnmpc_ros.wiring.docs topics|parameters > docs/....md``); tests
+check that both files match what they render."""
 
 from __future__ import annotations
 
 import sys
 
+from ..nodes.parameters import Param
 from . import topology as topo
 
 
@@ -87,7 +90,48 @@ def render_topics() -> str:
     return "\n".join(lines) + "\n"
 
 
-RENDERERS = {"topics": render_topics}
+def _default_text(p: Param) -> str:
+    if p.default_doc:
+        return p.default_doc
+    return f"`{p.default!r}`" if p.default != "" else "(empty)"
+
+
+def render_parameters() -> str:
+    from ..nodes.parameters import COMMON, SCHEMAS
+
+    lines = [
+        "# Node parameters",
+        "",
+        "Generated from `src/pnmpc_ros/nodes/parameters.py` (`python -m pnmpc_ros.wiring.docs parameters >",
+        "docs/parameters.md`); a test checks that this file matches it. Every node declares exactly these",
+        "parameters from that schema, and refuses to start on a value that breaks a rule, naming the",
+        "parameter. `config/suite.yaml` sets them for `pnmpc start`; `ros2 param get /NODE NAME` reads them.",
+        "Read-only parameters are fixed at start-up; the others change while running",
+        "(`ros2 param set /pnmpc_controller gains.omega 25.0`), are checked as a whole, and take effect at",
+        "the next sample. Float parameters must be finite.",
+        "",
+    ]
+
+    def table(params: tuple[Param, ...]) -> list[str]:
+        out = ["| parameter | type | default | read-only | rule | description |", "|---|---|---|---|---|---|"]
+        for p in params:
+            rule = p.check.rule if p.check is not None else ""
+            out.append(
+                f"| `{p.name}` | {p.type.__name__} | {_default_text(p)} | {'yes' if p.read_only else 'no'} "
+                f"| {rule} | {p.description} |"
+            )
+        return out
+
+    lines += ["## Every node", "", *table(COMMON), ""]
+    for node, params in SCHEMAS.items():
+        if params:
+            lines += [f"## `{node}`", "", *table(params), ""]
+        else:
+            lines += [f"## `{node}`", "", "Only the parameters every node has.", ""]
+    return "\n".join(lines).rstrip("\n") + "\n"
+
+
+RENDERERS = {"topics": render_topics, "parameters": render_parameters}
 
 
 def main(argv: list[str] | None = None) -> int:
