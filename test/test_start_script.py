@@ -1,0 +1,85 @@
+"""The start script: its arguments, and a run whose params file names other configs."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from conftest import CONFIG
+
+from pnmpc_ros.start.script import main, params_file_values
+from pnmpc_ros.wiring import topology as topo
+
+PNMPC = shutil.which("pnmpc") or str(Path(sys.executable).with_name("pnmpc"))
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--duration", "nan"], "--duration: must be a finite number >= 0"),
+        (["--duration", "-1"], "--duration: must be a finite number >= 0"),
+        (["--domain-id", "300"], "--domain-id: must be 0..232"),
+        (["--controller", "lqr"], "--controller: invalid choice: 'lqr'"),
+        (["--nodes", "planner"], "--nodes: invalid choice: 'planner'"),
+    ],
+)
+def test_start_refuses_bad_arguments_naming_the_option(args: list[str], message: str, capsys) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(args)
+    assert exc.value.code == 2
+    assert message in capsys.readouterr().err
+
+
+def test_start_refuses_a_missing_params_file(tmp_path, capsys) -> None:
+    assert main(["--params-file", str(tmp_path / "none.yaml")]) == 2
+    assert "--params-file" in capsys.readouterr().err
+
+
+def test_params_file_values_resolve_a_node_section_over_the_wildcard(tmp_path) -> None:
+    path = tmp_path / "p.yaml"
+    path.write_text(yaml.safe_dump({
+        "/**": {"ros__parameters": {"mode": "lockstep", "controller_config": "/a.yaml"}},
+        topo.CONTROLLER: {"ros__parameters": {"controller_config": "/b.yaml", "weights": {"velocity": 3.0}}},
+    }))
+    ctl = params_file_values(path, topo.CONTROLLER)
+    assert ctl["controller_config"] == "/b.yaml" and ctl["weights.velocity"] == 3.0 and ctl["mode"] == "lockstep"
+    assert params_file_values(path, topo.PLANT)["controller_config"] == "/a.yaml"
+
+
+@pytest.mark.dds
+def test_start_out_uses_the_configs_the_params_file_names_and_the_variant_the_nodes_ran(tmp_path) -> None:
+    ctl = yaml.safe_load((CONFIG / "controller.yaml").read_text())
+    ctl["variant"] = "passivity"
+    ctl_file = tmp_path / "controller.yaml"
+    ctl_file.write_text(yaml.safe_dump(ctl))
+    params = yaml.safe_load((CONFIG / "suite.yaml").read_text())
+    params["/**"]["ros__parameters"]["controller_config"] = str(ctl_file)
+    del params[topo.CONTROLLER]["ros__parameters"]["variant"]  # the controller config's variant, then
+    params_file = tmp_path / "suite.yaml"
+    params_file.write_text(yaml.safe_dump(params))
+    out = tmp_path / "run"
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    domain = str(60 + os.getpid() % 20)
+    proc = subprocess.Popen(
+        [PNMPC, "start", "--duration", "0.1", "--quiet", "--domain-id", domain, "--localhost-only",
+         "--params-file", str(params_file), "--out", str(out)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL, env=env,
+    )
+    try:
+        _, err = proc.communicate(timeout=150)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, err
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["controller"] == "passivity"
+    with np.load(out / "trajectory.npz") as z:
+        assert np.all(z["solve_time_s"] == 0.0)  # F_s alone: no QP was solved
