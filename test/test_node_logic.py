@@ -13,9 +13,9 @@ from typing import Any
 
 import numpy as np
 import pytest
-from conftest import CONFIG
 from rosgraph_msgs.msg import Clock
 
+from conftest import CONFIG
 from plant_sim.plant import Plant, load_plant_settings
 from pnmpc_core.controller import ControllerSettings, load_controller_settings
 from pnmpc_core.model import RobotModel, initial_task_pose
@@ -146,13 +146,16 @@ def test_plant_in_lockstep_advances_only_on_the_command_for_its_current_sample(m
     plant = PlantLogic(model.layout, _plant(model), TS, "lockstep", PlantLoopSettings(), pubs, now=clock)
     plant.step()
     plant.on_command(_command(model, TS_NS))  # answers a sample that has not come yet
-    assert plant.k == 0 and pubs.stamps(topo.JOINT_STATES) == [0]
+    assert plant.k == 0
+    assert pubs.stamps(topo.JOINT_STATES) == [0]
     bad = _command(model, 0)
     bad.effort[0] = float("nan")
     plant.on_command(bad)
-    assert plant.k == 0 and plant.counts["rejected"] == 1
+    assert plant.k == 0
+    assert plant.counts["rejected"] == 1
     plant.on_command(_command(model, 0))
-    assert plant.k == 1 and pubs.stamps(topo.JOINT_STATES) == [0, TS_NS]
+    assert plant.k == 1
+    assert pubs.stamps(topo.JOINT_STATES) == [0, TS_NS]
     assert plant.counts == {"received": 3, "rejected": 1, "late": 0, "steps": 1, "overruns": 0}
 
 
@@ -165,7 +168,8 @@ def test_plant_in_lockstep_resends_its_sample_when_nobody_answers(model: RobotMo
     assert pubs.stamps(topo.JOINT_STATES) == [0]
     clock.t += RESEND_S
     plant.step()  # a late joiner may have missed it
-    assert pubs.stamps(topo.JOINT_STATES) == [0, 0] and plant.k == 0
+    assert pubs.stamps(topo.JOINT_STATES) == [0, 0]
+    assert plant.k == 0
 
 
 def test_plant_in_realtime_holds_the_last_command_when_the_next_is_late(model: RobotModel) -> None:
@@ -176,17 +180,20 @@ def test_plant_in_realtime_holds_the_last_command_when_the_next_is_late(model: R
     tau = np.zeros(model.layout.n_v)
     tau[6:] = 0.5
     plant.on_command(_command(model, 0, tau))  # integrated at once, published at the next tick
-    assert plant.k == 1 and pubs.stamps(topo.JOINT_STATES) == [0]
+    assert plant.k == 1
+    assert pubs.stamps(topo.JOINT_STATES) == [0]
     clock.t += TS
     plant.poll()
     assert pubs.stamps(topo.JOINT_STATES) == [0, TS_NS]
     clock.t += TS  # no command for sample 1: the plant holds 0.5 N m
     plant.poll()
-    assert plant.counts["late"] == 1 and pubs.stamps(topo.JOINT_STATES) == [0, TS_NS, 2 * TS_NS]
+    assert plant.counts["late"] == 1
+    assert pubs.stamps(topo.JOINT_STATES) == [0, TS_NS, 2 * TS_NS]
     np.testing.assert_array_equal(pubs.sent[topo.JOINT_STATES.name][-1].effort, tau[6:])
     clock.t += 3.5 * TS  # the plant fell behind: two whole ticks missed, skipped and counted
     plant.poll()
-    assert plant.counts["overruns"] == 2 and plant.k == 3
+    assert plant.counts["overruns"] == 2
+    assert plant.k == 3
 
 
 # ---- process model, kinematics, controller ----------------------------------------------------------
@@ -219,10 +226,12 @@ def test_kinematics_re_sends_a_repeated_sample_without_recomputing_it(model: Rob
     handlers[topo.JOINT_STATES.name](js)
     handlers[topo.BASE_ODOM.name](odom)
     first = list(pubs.sent[topo.TASK_STATE.name])
-    assert len(first) == 1 and len(pubs.sent[topo.MARKERS.name]) == 1  # sample 0 carries markers
+    assert len(first) == 1
+    assert len(pubs.sent[topo.MARKERS.name]) == 1
     handlers[topo.JOINT_STATES.name](js)  # the plant re-sent sample 0 for a late joiner
     again = pubs.sent[topo.TASK_STATE.name]
-    assert len(again) == 2 and again[1] is first[0]  # the same message, not a new computation
+    assert len(again) == 2
+    assert again[1] is first[0]
     np.testing.assert_allclose(np.asarray(first[0].position)[6:9], [0.6, 0.3, 0.5], atol=1e-9)
 
 
@@ -266,7 +275,8 @@ def test_controller_in_lockstep_answers_every_sample_in_order_once_its_inputs_ar
     h[topo.MODEL_OUTPUT.name](m.task_vector_msg(model.layout, TS_NS, None, None))
     assert pubs.stamps(topo.COMMAND) == [0, TS_NS]
     tau = np.asarray(pubs.sent[topo.COMMAND.name][0].effort)
-    assert np.all(np.isfinite(tau)) and np.abs(tau).max() > 0
+    assert np.all(np.isfinite(tau))
+    assert np.abs(tau).max() > 0
 
 
 def test_controller_re_sends_its_command_for_a_repeated_sample(model, settings) -> None:
@@ -283,7 +293,9 @@ def test_controller_re_sends_its_command_for_a_repeated_sample(model, settings) 
     ctl.controller.step = lambda *a, **k: steps.append(1) or real_step(*a, **k)  # type: ignore[method-assign]
     h[topo.JOINT_STATES.name](states[0][0])  # a late joiner made the plant send sample 0 again
     cmds = pubs.sent[topo.COMMAND.name]
-    assert len(cmds) == 2 and cmds[1] is cmds[0] and steps == []
+    assert len(cmds) == 2
+    assert cmds[1] is cmds[0]
+    assert steps == []
     assert len(pubs.sent[topo.DIAGNOSTICS.name]) == 2
 
 
@@ -296,10 +308,12 @@ def test_controller_in_realtime_holds_the_bias_or_skips_a_sample_it_cannot_answe
     h[topo.REFERENCE_TOPIC.name](window)
     h[topo.JOINT_STATES.name](states[0][0])
     h[topo.BASE_ODOM.name](states[0][1])  # no y_m for sample 0: answered at once, bias held
-    assert pubs.stamps(topo.COMMAND) == [0] and ctl.bias_held == 1
+    assert pubs.stamps(topo.COMMAND) == [0]
+    assert ctl.bias_held == 1
     h[topo.JOINT_STATES.name](states[late][0])
     h[topo.BASE_ODOM.name](states[late][1])  # no window covers it: skipped, the plant holds
-    assert pubs.stamps(topo.COMMAND) == [0] and ctl.reference_short == 1
+    assert pubs.stamps(topo.COMMAND) == [0]
+    assert ctl.reference_short == 1
 
 
 # ---- the reference generator --------------------------------------------------------------------
@@ -330,7 +344,7 @@ def test_a_sample_is_the_same_point_in_every_window_that_holds_it(model, setting
 
 
 @pytest.mark.parametrize(
-    "name, value, message",
+    ("name", "value", "message"),
     [
         ("weights.velocity", -1.0, "parameter weights.velocity: must be >= 0"),
         ("weights.input", 0.0, "parameter weights.input: must be positive"),
@@ -370,7 +384,8 @@ def test_the_five_logics_over_an_in_memory_bus_reproduce_the_offline_loop(model,
     plant.step()
     while bus.deliver():
         pass
-    assert plant.done and plant.k == 50
+    assert plant.done
+    assert plant.k == 50
     ee = {m.from_stamp(p.header.stamp): p.pose.position for p in bus.log["/left/ee_pose"]}
     offline = run_scenario(
         model,

@@ -7,8 +7,8 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from conftest import CONFIG
 
+from conftest import CONFIG
 from pnmpc_core.controller import load_controller_settings
 from pnmpc_ros.nodes.parameters import COMMON, SCHEMAS, ParameterError, schema
 from pnmpc_ros.wiring import topology as topo
@@ -19,16 +19,20 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def test_parameters_doc_matches_the_schema() -> None:
     doc = ROOT / "docs" / "parameters.md"
-    assert doc.read_text() == render_parameters(), "regenerate: python -m pnmpc_ros.wiring.docs parameters > docs/parameters.md"
+    assert doc.read_text() == render_parameters(), (
+        "regenerate: python -m pnmpc_ros.wiring.docs parameters > docs/parameters.md"
+    )
 
 
 def test_every_node_has_a_schema_and_no_node_declares_a_parameter_outside_it() -> None:
     assert set(SCHEMAS) == set(topo.NODES)
-    calls = []
-    for path in (ROOT / "src" / "pnmpc_ros" / "nodes").glob("*.py"):
-        for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, ast.Call) and getattr(node.func, "attr", "") in ("declare_parameter", "declare_parameters"):
-                calls.append(path.name)
+    declaring = ("declare_parameter", "declare_parameters")
+    calls = [
+        path.name
+        for path in (ROOT / "src" / "pnmpc_ros" / "nodes").glob("*.py")
+        for node in ast.walk(ast.parse(path.read_text()))
+        if isinstance(node, ast.Call) and getattr(node.func, "attr", "") in declaring
+    ]
     assert calls == ["base.py"], calls  # the one loop over the schema
 
 
@@ -51,10 +55,15 @@ def test_suite_params_file_sets_only_parameters_of_the_schema() -> None:
 
 
 @pytest.mark.parametrize(
-    "node, name, value, message",
+    ("node", "name", "value", "message"),
     [
         (topo.CONTROLLER, "horizon", 0, "parameter horizon: must be an integer >= 1, got 0"),
-        (topo.CONTROLLER, "variant", "lqr", "parameter variant: must be one of ['pnmpc', 'pnmpc1', 'nmpc', 'passivity']"),
+        (
+            topo.CONTROLLER,
+            "variant",
+            "lqr",
+            "parameter variant: must be one of ['pnmpc', 'pnmpc1', 'nmpc', 'passivity']",
+        ),
         (topo.PLANT, "duration_s", float("nan"), "parameter duration_s: must be finite"),
         (topo.PLANT, "duration_s", "10", "parameter duration_s: must be of type float, got '10'"),
         (topo.PLANT, "on_bad_command", "ignore", "parameter on_bad_command: must be one of ['hold', 'safe']"),
@@ -62,8 +71,13 @@ def test_suite_params_file_sets_only_parameters_of_the_schema() -> None:
         (topo.PROCESS, "realtime_priority", 120, "parameter realtime_priority: must be an integer 0-99"),
     ],
 )
-def test_a_bad_value_is_refused_naming_the_parameter_and_the_rule(node: str, name: str, value: object, message: str) -> None:
-    ctx: dict[str, Any] = {"controller_settings": load_controller_settings(CONFIG / "controller.yaml"), "window_every": 10}
+def test_a_bad_value_is_refused_naming_the_parameter_and_the_rule(
+    node: str, name: str, value: object, message: str
+) -> None:
+    ctx: dict[str, Any] = {
+        "controller_settings": load_controller_settings(CONFIG / "controller.yaml"),
+        "window_every": 10,
+    }
     (param,) = [p for p in schema(node) if p.name == name]
     with pytest.raises(ParameterError) as exc:
         param.validate(value, ctx)
@@ -72,4 +86,5 @@ def test_a_bad_value_is_refused_naming_the_parameter_and_the_rule(node: str, nam
 
 def test_an_integer_is_taken_for_a_float_parameter() -> None:
     (param,) = [p for p in schema(topo.PLANT) if p.name == "duration_s"]
-    assert param.validate(5, {}) == 5.0 and isinstance(param.validate(5, {}), float)
+    assert param.validate(5, {}) == 5.0
+    assert isinstance(param.validate(5, {}), float)

@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from conftest import CONFIG
 
+from conftest import CONFIG
 from pnmpc_ros.start.script import main, params_file_values
 from pnmpc_ros.wiring import topology as topo
 
@@ -21,7 +21,7 @@ PNMPC = shutil.which("pnmpc") or str(Path(sys.executable).with_name("pnmpc"))
 
 
 @pytest.mark.parametrize(
-    "args, message",
+    ("args", "message"),
     [
         (["--duration", "nan"], "--duration: must be a finite number >= 0"),
         (["--duration", "-1"], "--duration: must be a finite number >= 0"),
@@ -44,12 +44,18 @@ def test_start_refuses_a_missing_params_file(tmp_path, capsys) -> None:
 
 def test_params_file_values_resolve_a_node_section_over_the_wildcard(tmp_path) -> None:
     path = tmp_path / "p.yaml"
-    path.write_text(yaml.safe_dump({
-        "/**": {"ros__parameters": {"mode": "lockstep", "controller_config": "/a.yaml"}},
-        topo.CONTROLLER: {"ros__parameters": {"controller_config": "/b.yaml", "weights": {"velocity": 3.0}}},
-    }))
+    path.write_text(
+        yaml.safe_dump(
+            {
+                "/**": {"ros__parameters": {"mode": "lockstep", "controller_config": "/a.yaml"}},
+                topo.CONTROLLER: {"ros__parameters": {"controller_config": "/b.yaml", "weights": {"velocity": 3.0}}},
+            }
+        )
+    )
     ctl = params_file_values(path, topo.CONTROLLER)
-    assert ctl["controller_config"] == "/b.yaml" and ctl["weights.velocity"] == 3.0 and ctl["mode"] == "lockstep"
+    assert ctl["controller_config"] == "/b.yaml"
+    assert ctl["weights.velocity"] == 3.0
+    assert ctl["mode"] == "lockstep"
     assert params_file_values(path, topo.PLANT)["controller_config"] == "/a.yaml"
 
 
@@ -68,9 +74,25 @@ def test_start_out_uses_the_configs_the_params_file_names_and_the_variant_the_no
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     domain = str(60 + os.getpid() % 20)
     proc = subprocess.Popen(
-        [PNMPC, "start", "--duration", "0.1", "--quiet", "--domain-id", domain, "--localhost-only",
-         "--params-file", str(params_file), "--out", str(out)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL, env=env,
+        [
+            PNMPC,
+            "start",
+            "--duration",
+            "0.1",
+            "--quiet",
+            "--domain-id",
+            domain,
+            "--localhost-only",
+            "--params-file",
+            str(params_file),
+            "--out",
+            str(out),
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        stdin=subprocess.DEVNULL,
+        env=env,
     )
     try:
         _, err = proc.communicate(timeout=150)

@@ -5,6 +5,8 @@ what they share. Run one: ``python -m pnmpc_ros.node NAME --ros-args --params-fi
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 from ..wiring import topology as topo
 from .base import SuiteNode
 from .kinematics import KinematicsNode
@@ -13,7 +15,8 @@ from .pnmpc_controller import ControllerNode
 from .process_model import ProcessModelNode
 from .reference_generator import ReferenceGenerator
 
-NODE_CLASSES: dict[str, type[SuiteNode]] = {
+#: The node classes by node name: each takes no argument (its parameters come from ROS).
+NODE_CLASSES: dict[str, Callable[[], SuiteNode]] = {
     topo.PLANT: PlantSimulator,
     topo.PROCESS: ProcessModelNode,
     topo.KINEMATICS: KinematicsNode,

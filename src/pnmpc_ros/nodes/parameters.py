@@ -62,7 +62,7 @@ class Param:
             value = float(value)  # -p duration_s:=5 is an integer to ROS
         if type(value) is not self.type:
             raise ParameterError(f"parameter {self.name}: must be of type {self.type.__name__}, got {value!r}")
-        if self.type is float and not math.isfinite(value):
+        if isinstance(value, float) and not math.isfinite(value):
             raise ParameterError(f"parameter {self.name}: must be finite, got {value!r}")
         if self.check is not None and not self.check.ok(value, ctx):
             raise ParameterError(f"parameter {self.name}: must be {self.check.message(ctx)}, got {value!r}")
@@ -92,41 +92,93 @@ def _settings(ctx: Context) -> ControllerSettings:
 
 
 COMMON: tuple[Param, ...] = (
-    Param("robot_config", str, _cfg("robot.yaml"), "robot description YAML (config/robot.yaml)",
-          default_doc="the installed config/robot.yaml"),
-    Param("plant_config", str, _cfg("plant.yaml"), "plant settings YAML (config/plant.yaml)",
-          default_doc="the installed config/plant.yaml"),
-    Param("controller_config", str, _cfg("controller.yaml"), "controller settings YAML (config/controller.yaml)",
-          default_doc="the installed config/controller.yaml"),
-    Param("mode", str, "lockstep", "lockstep (deterministic, in simulation time) or realtime (the wall clock)",
-          check=_one_of("lockstep", "realtime")),
-    Param("realtime_priority", int, 0,
-          "realtime mode: SCHED_FIFO priority of the node's threads, 1-99 (0: the normal scheduler)",
-          check=_int_range(0, 99)),
+    Param(
+        "robot_config",
+        str,
+        _cfg("robot.yaml"),
+        "robot description YAML (config/robot.yaml)",
+        default_doc="the installed config/robot.yaml",
+    ),
+    Param(
+        "plant_config",
+        str,
+        _cfg("plant.yaml"),
+        "plant settings YAML (config/plant.yaml)",
+        default_doc="the installed config/plant.yaml",
+    ),
+    Param(
+        "controller_config",
+        str,
+        _cfg("controller.yaml"),
+        "controller settings YAML (config/controller.yaml)",
+        default_doc="the installed config/controller.yaml",
+    ),
+    Param(
+        "mode",
+        str,
+        "lockstep",
+        "lockstep (deterministic, in simulation time) or realtime (the wall clock)",
+        check=_one_of("lockstep", "realtime"),
+    ),
+    Param(
+        "realtime_priority",
+        int,
+        0,
+        "realtime mode: SCHED_FIFO priority of the node's threads, 1-99 (0: the normal scheduler)",
+        check=_int_range(0, 99),
+    ),
 )
 
 PLANT: tuple[Param, ...] = (
     Param("duration_s", float, 0.0, "stop stepping at this simulation time (0: never)", check=_non_negative()),
-    Param("on_bad_command", str, "hold",
-          "hold the last valid command, or safe (zero torque), when a command is rejected",
-          check=_one_of("hold", "safe")),
-    Param("wait_for_subscribers", int, 0,
-          "publish the first sample only once /joint_states has this many subscriptions", check=_int_range(0)),
-    Param("wait_for_node", str, "",
-          "publish the first sample only once this node (a recorder) subscribes to every plant topic"),
-    Param("clock_every", int, 10,
-          "publish /clock every this many samples (and at the first and the last); every message wakes every "
-          "node that uses sim time", check=_int_range(1)),
-    Param("wait_for_clock_node", str, "",
-          "publish the first sample only once this node (the reference generator) subscribes to /clock"),
+    Param(
+        "on_bad_command",
+        str,
+        "hold",
+        "hold the last valid command, or safe (zero torque), when a command is rejected",
+        check=_one_of("hold", "safe"),
+    ),
+    Param(
+        "wait_for_subscribers",
+        int,
+        0,
+        "publish the first sample only once /joint_states has this many subscriptions",
+        check=_int_range(0),
+    ),
+    Param(
+        "wait_for_node",
+        str,
+        "",
+        "publish the first sample only once this node (a recorder) subscribes to every plant topic",
+    ),
+    Param(
+        "clock_every",
+        int,
+        10,
+        "publish /clock every this many samples (and at the first and the last); every message wakes every "
+        "node that uses sim time",
+        check=_int_range(1),
+    ),
+    Param(
+        "wait_for_clock_node",
+        str,
+        "",
+        "publish the first sample only once this node (the reference generator) subscribes to /clock",
+    ),
 )
 
 
 def _weight(name: str, text: str, check: Check) -> Param:
     group, key = name.split(".")
-    return Param(name, float, lambda ctx: float(getattr(getattr(_settings(ctx), group), key)),
-                 f"{text}; takes effect at the next sample", read_only=False, check=check,
-                 default_doc=f"controller_config's {name}")
+    return Param(
+        name,
+        float,
+        lambda ctx: float(getattr(getattr(_settings(ctx), group), key)),
+        f"{text}; takes effect at the next sample",
+        read_only=False,
+        check=check,
+        default_doc=f"controller_config's {name}",
+    )
 
 
 _AT_LEAST_0 = Check(">= 0", lambda v, _c: v >= 0)
@@ -136,8 +188,11 @@ _POSITIVE = Check("positive", lambda v, _c: v > 0)
 CONTROLLER_WEIGHTS: tuple[Param, ...] = (
     _weight("weights.position", "cost weight on the position error, in the storage function's metric", _AT_LEAST_0),
     _weight("weights.velocity", "cost weight on the velocity error, in the storage function's metric", _AT_LEAST_0),
-    _weight("weights.input", "cost weight on du, in the metric of Lambda0^-1 (W > 0 keeps the QP strictly convex)",
-            _POSITIVE),
+    _weight(
+        "weights.input",
+        "cost weight on du, in the metric of Lambda0^-1 (W > 0 keeps the QP strictly convex)",
+        _POSITIVE,
+    ),
 )
 CONTROLLER_GAINS: tuple[Param, ...] = (
     _weight("gains.omega", "omega of F_s, rad/s (the passivity settings must still admit F_s)", _POSITIVE),
@@ -146,10 +201,22 @@ CONTROLLER_GAINS: tuple[Param, ...] = (
 )
 
 CONTROLLER: tuple[Param, ...] = (
-    Param("variant", str, lambda ctx: _settings(ctx).variant, "the controller: " + ", ".join(VARIANTS),
-          check=_one_of(*VARIANTS), default_doc="controller_config's variant"),
-    Param("horizon", int, lambda ctx: _settings(ctx).horizon, "prediction horizon Np, in samples",
-          check=_int_range(1), default_doc="controller_config's horizon"),
+    Param(
+        "variant",
+        str,
+        lambda ctx: _settings(ctx).variant,
+        "the controller: " + ", ".join(VARIANTS),
+        check=_one_of(*VARIANTS),
+        default_doc="controller_config's variant",
+    ),
+    Param(
+        "horizon",
+        int,
+        lambda ctx: _settings(ctx).horizon,
+        "prediction horizon Np, in samples",
+        check=_int_range(1),
+        default_doc="controller_config's horizon",
+    ),
     *CONTROLLER_WEIGHTS,
     *CONTROLLER_GAINS,
 )
@@ -161,12 +228,20 @@ def _lookahead_ok(v: int, ctx: Context) -> bool:
 
 REFERENCE: tuple[Param, ...] = (
     Param("window_every", int, 10, "samples between two reference windows", check=_int_range(1)),
-    Param("lookahead", int, lambda ctx: 2 * ctx["window_every"] + _settings(ctx).horizon + 1,
-          "points per window: a block and a horizon, and a spare block in case the next window is late",
-          check=Check("an integer >= window_every + horizon + 1", _lookahead_ok,
-                      lambda ctx: "an integer >= window_every + horizon + 1 = "
-                                  f"{ctx['window_every'] + _settings(ctx).horizon + 1}"),
-          default_doc="2 window_every + horizon + 1"),
+    Param(
+        "lookahead",
+        int,
+        lambda ctx: 2 * ctx["window_every"] + _settings(ctx).horizon + 1,
+        "points per window: a block and a horizon, and a spare block in case the next window is late",
+        check=Check(
+            "an integer >= window_every + horizon + 1",
+            _lookahead_ok,
+            lambda ctx: (
+                f"an integer >= window_every + horizon + 1 = {ctx['window_every'] + _settings(ctx).horizon + 1}"
+            ),
+        ),
+        default_doc="2 window_every + horizon + 1",
+    ),
 )
 
 #: Each node's own parameters, after COMMON.

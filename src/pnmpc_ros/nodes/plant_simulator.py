@@ -68,7 +68,7 @@ class PlantLogic(SampleLogic):
         self.now = now
         self.log = log if log is not None else logging.getLogger(topo.PLANT)
         ratio = Ts / plant.timestep
-        self.n_sub = int(round(ratio))
+        self.n_sub = round(ratio)
         if abs(ratio - self.n_sub) > 1e-9 or self.n_sub < 1:
             raise PnmpcError(f"sample time {Ts} s is not a whole multiple of the plant step {plant.timestep} s")
         self.p_js = pub(topo.JOINT_STATES)
@@ -173,14 +173,16 @@ class PlantLogic(SampleLogic):
         except PlantError as exc:
             self.done = True
             self.counts["diverged"] = 1
-            self.log.error(f"{exc}; the plant stops")
+            message = f"{exc}; the plant stops"  # formatted here: rclpy's logger takes no arguments
+            self.log.error(message)
             self.housekeeping()
             return False
         self.k += 1
         self.counts["steps"] += 1
         if self.settings.duration_s and self.ns >= m.stamp_ns(self.settings.duration_s):
             self.done = True
-            self.log.info(f"reached t = {self.settings.duration_s} s after {self.k} samples")
+            message = f"reached t = {self.settings.duration_s} s after {self.k} samples"
+            self.log.info(message)
         return True
 
     def _started(self) -> bool:

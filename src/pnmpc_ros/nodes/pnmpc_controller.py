@@ -56,7 +56,7 @@ class SampledReference:
 
     def covers(self, ns: int, points: int) -> bool:
         i0 = (ns - self.start_ns) // self.Ts_ns
-        return 0 <= i0 and i0 + points <= len(self.arrays[0])
+        return i0 >= 0 and i0 + points <= len(self.arrays[0])
 
 
 def controller_settings(

@@ -4,6 +4,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -27,8 +28,9 @@ def _recording_qos(topic: topo.Topic, mode: str) -> QoSProfile:
     """The topic's QoS, with a deep reader history: this script may be starved by the realtime
     nodes for a while, and a best-effort sample it has no room for is gone."""
     qos = topic.qos_for(mode)
-    return QoSProfile(history=qos.history, depth=max(qos.depth, 1000), reliability=qos.reliability,
-                      durability=qos.durability)  # fmt: skip
+    return QoSProfile(
+        history=qos.history, depth=max(qos.depth, 1000), reliability=qos.reliability, durability=qos.durability
+    )
 
 
 class Monitor(Node):
@@ -53,11 +55,12 @@ class Monitor(Node):
         # Serialized, and decoded only when read: the status line needs the newest one, once a second.
         self._last_diag: bytes | None = None
         self._decoded: bytes | None = None
-        self.create_subscription(DiagnosticArray, topo.DIAGNOSTICS.name, self._on_diag, topo.DIAGNOSTICS.qos_for(mode),
-                                 raw=True)  # fmt: skip
+        self.create_subscription(
+            DiagnosticArray, topo.DIAGNOSTICS.name, self._on_diag, topo.DIAGNOSTICS.qos_for(mode), raw=True
+        )
         if model is not None:
             # Serialized subscriptions: a callback only appends bytes, decoded after the run.
-            def keep(key: str):  # noqa: ANN202
+            def keep(key: str) -> Callable[[bytes], None]:
                 store = self.raw.setdefault(key, [])
                 return store.append
 
@@ -102,8 +105,12 @@ class Monitor(Node):
         if not nodes <= set(self.get_node_names()):
             return sorted(nodes - set(self.get_node_names()))
         remote = {t.publisher for t in topo.all_topics()} - self.expected
-        topics = [t for t in topo.all_topics() if (t.publisher in nodes and t.name == topo.DIAGNOSTICS.name) or
-                  (self.model is not None and t.name in self.recorded and (t.publisher in nodes | remote))]  # fmt: skip
+        topics = [
+            t
+            for t in topo.all_topics()
+            if (t.publisher in nodes and t.name == topo.DIAGNOSTICS.name)
+            or (self.model is not None and t.name in self.recorded and (t.publisher in nodes | remote))
+        ]
         return [t.name for t in topics if self.count_publishers(t.name) < 1]
 
     def missing(self) -> set[str]:
@@ -122,25 +129,33 @@ class Monitor(Node):
             except (KeyError, ValueError):
                 return "-"
 
-        return (f"t = {self.sim_time:7.3f} s  error {num('position_error_m', 1e3, '.4f')} mm  "
-                f"solve {num('solve_time_ms')} ms  step {num('step_time_ms')} ms  "
-                f"fallbacks {self.fallbacks} of {self.samples}")  # fmt: skip
+        return (
+            f"t = {self.sim_time:7.3f} s  error {num('position_error_m', 1e3, '.4f')} mm  "
+            f"solve {num('solve_time_ms')} ms  step {num('step_time_ms')} ms  "
+            f"fallbacks {self.fallbacks} of {self.samples}"
+        )
 
     # ---- the recording ---------------------------------------------------------------------
 
     def arrays(self) -> tuple[dict[str, np.ndarray], int]:
         """The recorded samples as ``pnmpc simulate``'s arrays, and how many samples were incomplete."""
         assert self.model is not None
-        decoded = {key: [deserialize_message(b, self.types[key]) for b in list(blobs)] for key, blobs in self.raw.items()}
+        decoded = {
+            key: [deserialize_message(b, self.types[key]) for b in list(blobs)] for key, blobs in self.raw.items()
+        }
         return run_arrays(self.model, decoded, self.arm)
 
     def write(self, out: Path, controller: str) -> dict:
         from plant_sim.scenario.outputs import write_run
 
+        if self.model is None:
+            raise SuiteError(f"--out {out}: the monitor was not recording (no robot model)")
         arrays, incomplete = self.arrays()
         if len(arrays["t"]) < 2:
-            raise SuiteError(f"--out {out}: fewer than two samples arrived complete (every run topic at the same "
-                             "stamp); nothing written")  # fmt: skip
+            raise SuiteError(
+                f"--out {out}: fewer than two samples arrived complete (every run topic at the same "
+                "stamp); nothing written"
+            )
         metrics = scenario_metrics(arrays, controller=controller)
         metrics.update(tracked_arm=self.arm, source="pnmpc start (recorded over DDS)", incomplete_samples=incomplete)
         return write_run(out, self.model, arrays, metrics, f"{controller} over DDS (pnmpc start)")

@@ -37,13 +37,15 @@ def build_parser() -> argparse.ArgumentParser:
     cfg = default_config_dir()
     ap = argparse.ArgumentParser(prog="pnmpc start", description=(__doc__ or "").splitlines()[0])
     ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
-    ap.add_argument(
-        "--duration", type=non_negative_float, default=10.0, help="simulated seconds; 0 runs until Ctrl-C"
-    )
+    ap.add_argument("--duration", type=non_negative_float, default=10.0, help="simulated seconds; 0 runs until Ctrl-C")
     ap.add_argument("--controller", choices=VARIANTS, default=None, help="override the params file's variant")
     add_dds_options(ap)
     ap.add_argument(
-        "--nodes", nargs="+", choices=NODES, default=list(NODES), help="start only these nodes (the others run on other hosts)"
+        "--nodes",
+        nargs="+",
+        choices=NODES,
+        default=list(NODES),
+        help="start only these nodes (the others run on other hosts)",
     )
     ap.add_argument("--params-file", default=str(cfg / "suite.yaml"), help="ROS 2 params file")
     ap.add_argument("--quiet", action="store_true", help="no status line")
@@ -77,8 +79,17 @@ def recorded_topics(nodes: Sequence[str]) -> list[str]:
 
 
 def _node_command(name: str, args: argparse.Namespace) -> list[str]:
-    cmd = [sys.executable, "-m", "pnmpc_ros.node", name, "--ros-args", "--params-file", args.params_file,
-           "-p", f"{name}:mode:={args.mode}"]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "pnmpc_ros.node",
+        name,
+        "--ros-args",
+        "--params-file",
+        args.params_file,
+        "-p",
+        f"{name}:mode:={args.mode}",
+    ]
     # Node-qualified: a node's own section in the params file outranks a plain -p.
     if name == PLANT:
         cmd += ["-p", f"{PLANT}:duration_s:={float(args.duration)}"]
@@ -130,12 +141,19 @@ class Suite:
 
     def start(self, names: Sequence[str]) -> None:
         for name in names:
-            self.procs[name] = subprocess.Popen(_node_command(name, self.args), env=self.env,
-                                                stdin=subprocess.DEVNULL, start_new_session=True)  # fmt: skip
+            self.procs[name] = subprocess.Popen(
+                _node_command(name, self.args), env=self.env, stdin=subprocess.DEVNULL, start_new_session=True
+            )
 
     def start_recorder(self) -> None:
-        cmd = [sys.executable, "-m", "pnmpc_ros.bag.recorder", self.args.record, "--topics",
-               *recorded_topics(self.args.nodes)]  # fmt: skip
+        cmd = [
+            sys.executable,
+            "-m",
+            "pnmpc_ros.bag.recorder",
+            self.args.record,
+            "--topics",
+            *recorded_topics(self.args.nodes),
+        ]
         if self.args.mode == "realtime":  # below the loop's nodes, above kinematics and tools
             cmd += ["--realtime-priority", str(RECORDER_REALTIME_PRIORITY)]
         self.procs[RECORDER] = subprocess.Popen(cmd, env=self.env, stdin=subprocess.DEVNULL, start_new_session=True)
@@ -167,7 +185,7 @@ class Suite:
                 p.wait()
 
 
-def _interrupt(signum: int, _frame: object) -> None:
+def _interrupt(_signum: int, _frame: object) -> None:
     raise KeyboardInterrupt
 
 
@@ -250,9 +268,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         t0 = time.monotonic()
         if PLANT in args.nodes:
+
             def ready() -> bool:
                 return monitor.matched(set(others)) and (
-                    not args.record or subscribed_by(monitor, topo.RECORDER, recorded_topics(others)))
+                    not args.record or subscribed_by(monitor, topo.RECORDER, recorded_topics(others))
+                )
 
             said = False
             while not ready() and not suite.dead():
@@ -268,13 +288,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             if suite.dead():
                 break
             if time.monotonic() - t0 > WAIT_FOR_GRAPH_S:
-                print(f"pnmpc start: nodes not visible after {WAIT_FOR_GRAPH_S:.0f} s: "
-                      f"{sorted(monitor.missing())}", file=sys.stderr)  # fmt: skip
+                print(
+                    f"pnmpc start: nodes not visible after {WAIT_FOR_GRAPH_S:.0f} s: {sorted(monitor.missing())}",
+                    file=sys.stderr,
+                )
                 code = 1
                 break
         else:
-            print(f"pnmpc start: {len(args.nodes)} nodes up ({', '.join(args.nodes)}), mode {args.mode}, "
-                  f"domain {suite.env.get('ROS_DOMAIN_ID', '0')}", flush=True)  # fmt: skip
+            print(
+                f"pnmpc start: {len(args.nodes)} nodes up ({', '.join(args.nodes)}), mode {args.mode}, "
+                f"domain {suite.env.get('ROS_DOMAIN_ID', '0')}",
+                flush=True,
+            )
         last_line = 0.0
         tty = sys.stdout.isatty() and not args.quiet
         while code == 0:
@@ -290,10 +315,17 @@ def main(argv: Sequence[str] | None = None) -> int:
                 end = "\r" if tty else "\n"
                 print(monitor.status_line(), end=end, flush=True)
                 last_line = now
-            if args.duration and PLANT in args.nodes and monitor.sim_time >= args.duration - 1e-9 and (
+            if (
+                args.duration
+                and PLANT in args.nodes
+                and monitor.sim_time >= args.duration - 1e-9
+                and (
                     # In lockstep the last sample is answered too, so a recording holds its command.
-                    args.mode != "lockstep" or topo.CONTROLLER not in args.nodes
-                    or monitor.answered_time >= args.duration - 1e-9):
+                    args.mode != "lockstep"
+                    or topo.CONTROLLER not in args.nodes
+                    or monitor.answered_time >= args.duration - 1e-9
+                )
+            ):
                 break
     except KeyboardInterrupt:
         pass
@@ -305,8 +337,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         if out is not None and code == 0:
             try:
                 metrics = monitor.write(out, monitor.variant or variant or "pnmpc")
-                print(f"wrote {out}: trajectory.npz, metrics.json and figures ({metrics['samples']} samples, "
-                      f"{metrics['incomplete_samples']} incomplete)", flush=True)  # fmt: skip
+                print(
+                    f"wrote {out}: trajectory.npz, metrics.json and figures ({metrics['samples']} samples, "
+                    f"{metrics['incomplete_samples']} incomplete)",
+                    flush=True,
+                )
             except SuiteError as exc:  # the rest of the shutdown still runs
                 print(f"pnmpc start: error: {exc}", file=sys.stderr)
                 code = 1

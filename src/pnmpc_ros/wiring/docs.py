@@ -14,15 +14,19 @@ def render_topics() -> str:
     lines = [
         "# Nodes and topics",
         "",
-        "Generated from `src/pnmpc_ros/wiring/topology.py` (`python -m pnmpc_ros.wiring.docs topics > docs/topics.md`);",
-        "a test checks that this file matches it. Every type is a standard one of ROS 2 common_interfaces.",
+        "Generated from `src/pnmpc_ros/wiring/topology.py` (`python -m pnmpc_ros.wiring.docs topics >",
+        "docs/topics.md`); a test checks that this file matches it. Every type is a standard one of ROS 2",
+        "common_interfaces.",
         "",
         "## Nodes",
         "",
         "| node | role (the paper's CSCI) |",
         "|---|---|",
         f"| `{topo.PLANT}` | the robot and spacecraft plant (MuJoCo): actuators in, sensors and `/clock` out |",
-        f"| `{topo.PROCESS}` | the process model of Fig. 2B: nominal dynamics driven by the same commands, bias d = y - y_m |",
+        (
+            f"| `{topo.PROCESS}` | the process model of Fig. 2B: nominal dynamics driven by the same commands, "
+            "bias d = y - y_m |"
+        ),
         f"| `{topo.KINEMATICS}` | forward kinematics, Jacobian and Jacobian rate; the URDF and the markers |",
         f"| `{topo.CONTROLLER}` | the PNMPC (or PNMPC1, NMPC, the passivity law) |",
         f"| `{topo.REFERENCE}` | the eq 23 reference, in windows sent ahead |",
@@ -34,7 +38,9 @@ def render_topics() -> str:
     ]
     for t in topo.all_topics():
         subs = ", ".join(f"`{s}`" for s in t.subscribers) or "(users, recorder)"
-        lines.append(f"| `{t.name}` | `{t.type}` | `{t.publisher}` | {subs} | {t.rate} | {t.qos_name} | {t.description} |")
+        lines.append(
+            f"| `{t.name}` | `{t.type}` | `{t.publisher}` | {subs} | {t.rate} | {t.qos_name} | {t.description} |"
+        )
     lines += [
         "",
         "## The loop",
