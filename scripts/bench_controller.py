@@ -25,27 +25,26 @@ import platform
 import sys
 import time
 
-for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(var, "1")
+# One BLAS thread: set before numpy loads its BLAS.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-from plant_sim.plant import PlantSettings  # noqa: E402
+from plant_sim.plant import PlantSettings
 from plant_sim.scenario.closed_loop import run_scenario
-from pnmpc_core.controller import ControllerSettings, PnmpcController, even_blocking  # noqa: E402
-from pnmpc_core.description import default_config_dir  # noqa: E402
-from pnmpc_core.model import (
-    RobotModel,  # noqa: E402
-    initial_task_pose,  # noqa: E402
-)
-from pnmpc_core.qp import INF, OsqpSolver, SolverSettings  # noqa: E402
-from pnmpc_core.reference import make_reference  # noqa: E402
+from pnmpc_core.controller import ControllerSettings, PnmpcController, even_blocking, load_controller_settings
+from pnmpc_core.description import default_config_dir
+from pnmpc_core.model import RobotModel, initial_task_pose
+from pnmpc_core.qp import INF, OsqpSolver, SolverSettings
+from pnmpc_core.reference import make_reference
 
 
 def record_states(model: RobotModel, settings: ControllerSettings, duration: float):
     res = run_scenario(model, PlantSettings(), settings, controller="pnmpc", duration_s=duration)
     a = res.arrays
-    return list(zip(a["t"], a["q"], a["v"], a["bias"]))
+    return list(zip(a["t"], a["q"], a["v"], a["bias"], strict=True))
 
 
 def percentiles(x: list[float]) -> tuple[float, float]:
@@ -64,8 +63,9 @@ def clarabel_solve(H, g, A, lo, hi):
     s = clarabel.DefaultSettings()
     s.verbose = False
     s.tol_gap_abs = s.tol_gap_rel = s.tol_feas = 1e-11
-    solver = clarabel.DefaultSolver(sp.csc_matrix(np.triu(H)), g, sp.csc_matrix(Aineq), b,
-                                    [clarabel.NonnegativeConeT(len(b))], s)  # fmt: skip
+    solver = clarabel.DefaultSolver(
+        sp.csc_matrix(np.triu(H)), g, sp.csc_matrix(Aineq), b, [clarabel.NonnegativeConeT(len(b))], s
+    )
     sol = solver.solve()
     return np.array(sol.x)
 
@@ -107,26 +107,35 @@ def main() -> int:
     ap.add_argument("--casadi-samples", type=int, default=60)
     args = ap.parse_args()
     if hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
 
     cfg = default_config_dir()
     model = RobotModel.from_yaml(cfg / "robot.yaml")
-    from pnmpc_core.controller import load_controller_settings
-
     base = dataclasses.replace(load_controller_settings(cfg / "controller.yaml"), deadline_s=0.0)
-    print(f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, numpy {np.__version__}")
+    print(
+        f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
+        f"numpy {np.__version__}"
+    )
     print(f"recording {args.duration:g} s of the paper scenario ...", flush=True)
     states = record_states(model, base, args.duration)
     mu0 = initial_task_pose(model)
     print(f"{len(states)} states; one core\n")
-    print("| Np | blocking | step median (ms) | step p99 (ms) | DAQP solve median (ms) | DAQP solve p99 (ms) "
-          "| OSQP solve median / p99 (ms) | OSQP not solved | OSQP u_0 rel. err. max (median) | Clarabel u_0 rel. err. max |")
+    print(
+        "| Np | blocking | step median (ms) | step p99 (ms) | DAQP solve median (ms) | DAQP solve p99 (ms) "
+        "| OSQP solve median / p99 (ms) | OSQP not solved | OSQP u_0 rel. err. max (median) "
+        "| Clarabel u_0 rel. err. max |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|")
     for Np in args.horizons:
         s = dataclasses.replace(base, horizon=Np, blocking=even_blocking(Np))
         ctl = PnmpcController(model, s, make_reference(s.reference, model.layout, mu0))
-        osqp_s = SolverSettings(backend="osqp", eps_abs=base.solver.eps_abs, eps_rel=base.solver.eps_rel,
-                                max_iter=base.solver.max_iter, polish=base.solver.polish)  # fmt: skip
+        osqp_s = SolverSettings(
+            backend="osqp",
+            eps_abs=base.solver.eps_abs,
+            eps_rel=base.solver.eps_rel,
+            max_iter=base.solver.max_iter,
+            polish=base.solver.polish,
+        )
         osqp = OsqpSolver(np.ones((ctl.nu, ctl.nu), bool), ctl.A_mask, osqp_s)
         steps, solves, err_osqp, err_cl, osqp_t = [], [], [], [], []
         osqp_fail = 0
@@ -161,13 +170,19 @@ def main() -> int:
         qm, qp99 = percentiles(solves)
         eo = np.asarray(err_osqp)
         om, op99 = percentiles(osqp_t)
-        print(f"| {Np} | {list(s.blocking)} | {sm:.3f} | {sp99:.3f} | {qm:.3f} | {qp99:.3f} "
-              f"| {om:.3f} / {op99:.3f} | {osqp_fail} of {osqp_fail + len(eo)} | {eo.max():.1e} ({np.median(eo):.1e}) "
-              f"| {max(err_cl):.1e} |", flush=True)  # fmt: skip
+        print(
+            f"| {Np} | {list(s.blocking)} | {sm:.3f} | {sp99:.3f} | {qm:.3f} | {qp99:.3f} "
+            f"| {om:.3f} / {op99:.3f} | {osqp_fail} of {osqp_fail + len(eo)} | {eo.max():.1e} ({np.median(eo):.1e}) "
+            f"| {max(err_cl):.1e} |",
+            flush=True,
+        )
         if casadi_t:
             cm, cp = percentiles(casadi_t)
-            print(f"\nCasADi Opti + IPOPT, Np = {Np}, {len(casadi_t)} of the same QPs: median {cm:.2f} ms, p99 {cp:.2f} ms, "
-                  f"u_0 rel. err. max {max(casadi_err):.1e}; PNMPC step median is {cm / sm:.0f}x faster\n")  # fmt: skip
+            print(
+                f"\nCasADi Opti + IPOPT, Np = {Np}, {len(casadi_t)} of the same QPs: "
+                f"median {cm:.2f} ms, p99 {cp:.2f} ms, "
+                f"u_0 rel. err. max {max(casadi_err):.1e}; PNMPC step median is {cm / sm:.0f}x faster\n"
+            )
     return 0
 
 

@@ -15,15 +15,17 @@ import platform
 import sys
 import time
 
-for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(var, "1")
+# One BLAS thread: set before numpy loads its BLAS.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")
 
-import numpy as np  # noqa: E402
-import pinocchio as pin  # noqa: E402
+import numpy as np
+import pinocchio as pin
 
-from pnmpc_core.description import default_config_dir  # noqa: E402
-from pnmpc_core.model import RobotModel  # noqa: E402
-from pnmpc_core.task_space import task_dynamics  # noqa: E402
+from pnmpc_core.description import default_config_dir
+from pnmpc_core.model import RobotModel
+from pnmpc_core.task_space import task_dynamics
 
 
 def main() -> int:
@@ -34,7 +36,7 @@ def main() -> int:
     if args.samples < 100:
         ap.error("--samples must be at least 100")
     if hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
 
     model = RobotModel.from_yaml(args.config)
     ws = model.create_workspace()
@@ -55,11 +57,14 @@ def main() -> int:
         _ = td.jdot_v
         times[k] = (time.perf_counter_ns() - t0) * 1e-3
     med, p99 = np.percentile(times, [50, 99])
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
-          f"numpy {np.__version__}, pinocchio {pin.__version__}")  # fmt: skip
+    print(
+        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        f"Python {platform.python_version()}, numpy {np.__version__}, pinocchio {pin.__version__}"
+    )
     print(f"model: {model.layout.n_task} x {model.layout.n_v} task Jacobian, {args.samples} random states, one core")
-    print(f"full evaluation (M, C, J, Jdot v, Minv, Lambda, Jbar, N, Gamma, eta_N): "
-          f"median {med:.1f} us, p99 {p99:.1f} us")  # fmt: skip
+    print(
+        f"full evaluation (M, C, J, Jdot v, Minv, Lambda, Jbar, N, Gamma, eta_N): median {med:.1f} us, p99 {p99:.1f} us"
+    )
     return 0
 
 

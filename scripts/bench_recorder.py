@@ -25,9 +25,8 @@ from pathlib import Path
 
 import yaml
 
-import pnmpc_ros  # noqa: F401  (the ROS environment)
 from pnmpc_core.description import default_config_dir
-from pnmpc_ros.bag import BagReader, BagWriter
+from pnmpc_ros.bag import BagReader, BagWriter  # importing pnmpc_ros sets up the ROS environment
 from pnmpc_ros.wiring import topology as topo
 
 PUBLISHER = """
@@ -60,8 +59,9 @@ def writer_throughput(tmp: Path, n: int = 100_000) -> None:
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
 
-    data = serialize_message(JointState(name=[f"joint_{i}" for i in range(14)], position=[0.1] * 14,
-                                        velocity=[0.2] * 14, effort=[0.3] * 14))  # fmt: skip
+    data = serialize_message(
+        JointState(name=[f"joint_{i}" for i in range(14)], position=[0.1] * 14, velocity=[0.2] * 14, effort=[0.3] * 14)
+    )
     print("| writer | messages | bytes each | messages/s | MB/s (payload) | bag size / payload |")
     print("|---|---|---|---|---|---|")
     for comp in ("zstd", "lz4", "none"):
@@ -73,8 +73,11 @@ def writer_throughput(tmp: Path, n: int = 100_000) -> None:
         w.close()
         dt = time.perf_counter() - t0
         size = w.bytes_written
-        print(f"| {comp} | {n} | {len(data)} | {n / dt:,.0f} | {n * len(data) / dt / 1e6:.1f} | {size / (n * len(data)):.3f} |",
-              flush=True)  # fmt: skip
+        print(
+            f"| {comp} | {n} | {len(data)} | {n / dt:,.0f} | {n * len(data) / dt / 1e6:.1f} "
+            f"| {size / (n * len(data)):.3f} |",
+            flush=True,
+        )
 
 
 def dds_throughput(tmp: Path, domain: int, seconds: float) -> None:
@@ -83,20 +86,31 @@ def dds_throughput(tmp: Path, domain: int, seconds: float) -> None:
     for i, rate in enumerate((500, 2000, 5000, 10000, 20000)):
         bag = tmp / f"dds_{rate}"
         d = domain + i
-        rec = subprocess.Popen([sys.executable, "-m", "pnmpc_ros.bag.recorder", str(bag), "--topics", "/bench", "--quiet"],
-                               env=env(d), stdout=subprocess.PIPE, text=True)  # fmt: skip
-        pub = subprocess.run([sys.executable, "-c", PUBLISHER, str(rate), str(seconds)], env=env(d),
-                             capture_output=True, text=True, timeout=seconds + 60)  # fmt: skip
+        rec = subprocess.Popen(
+            [sys.executable, "-m", "pnmpc_ros.bag.recorder", str(bag), "--topics", "/bench", "--quiet"],
+            env=env(d),
+            stdout=subprocess.PIPE,
+            text=True,
+        )
+        pub = subprocess.run(
+            [sys.executable, "-c", PUBLISHER, str(rate), str(seconds)],
+            env=env(d),
+            capture_output=True,
+            text=True,
+            timeout=seconds + 60,
+        )
         time.sleep(0.5)
         rec.send_signal(signal.SIGINT)
         rec.communicate(timeout=60)
-        sent, took = pub.stdout.split()
+        sent, _took = pub.stdout.split()
         s = BagReader(bag).summary
         got = s.topics["/bench"].count if "/bench" in s.topics else 0
         size = sum(len(m.data) for m in BagReader(bag).messages())
         span = max(s.duration_s, 1e-9)
-        print(f"| {rate} Hz | {sent} | {got} | {int(sent) - got} | {got / span:,.0f} | {size / span / 1e6:.2f} |",
-              flush=True)  # fmt: skip
+        print(
+            f"| {rate} Hz | {sent} | {got} | {int(sent) - got} | {got / span:,.0f} | {size / span / 1e6:.2f} |",
+            flush=True,
+        )
 
 
 def suite_loss(tmp: Path, domain: int, seconds: float, rate_hz: float) -> None:
@@ -112,10 +126,28 @@ def suite_loss(tmp: Path, domain: int, seconds: float, rate_hz: float) -> None:
     params = yaml.safe_load((cfg / "suite.yaml").read_text())
     params["/**"]["ros__parameters"]["controller_config"] = str(tmp / "controller.yaml")
     (tmp / "suite.yaml").write_text(yaml.safe_dump(params))
-    subprocess.run([sys.executable, "-m", "pnmpc_ros.start", "--mode", "realtime", "--duration", str(seconds),
-                    "--domain-id", str(domain), "--localhost-only", "--quiet", "--record", str(bag),
-                    "--params-file", str(tmp / "suite.yaml")],
-                   capture_output=True, text=True, timeout=seconds * 10 + 120)  # fmt: skip
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pnmpc_ros.start",
+            "--mode",
+            "realtime",
+            "--duration",
+            str(seconds),
+            "--domain-id",
+            str(domain),
+            "--localhost-only",
+            "--quiet",
+            "--record",
+            str(bag),
+            "--params-file",
+            str(tmp / "suite.yaml"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=seconds * 10 + 120,
+    )
     reader = BagReader(bag)
     pub_times: dict[str, list[int]] = defaultdict(list)
     last: dict[str, tuple[int, dict[str, int]]] = {}
@@ -125,7 +157,10 @@ def suite_loss(tmp: Path, domain: int, seconds: float, rate_hz: float) -> None:
         if m.topic == topo.NODE_STATUS.name:
             st = deserialize_message(m.data, status_type).status[0]
             last[st.name] = (m.publish_time_ns, {kv.key.removeprefix("published "): int(kv.value) for kv in st.values})
-    print(f"\n| suite, realtime {rate_hz:g} Hz, {seconds:g} s sim, recorded | published (node reports) | in the bag | lost |")
+    print(
+        f"\n| suite, realtime {rate_hz:g} Hz, {seconds:g} s sim, recorded "
+        "| published (node reports) | in the bag | lost |"
+    )
     print("|---|---|---|---|")
     total_pub = total_bag = 0
     for node in sorted(last):

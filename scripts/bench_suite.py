@@ -25,8 +25,8 @@ from pathlib import Path
 
 import yaml
 
-import pnmpc_ros  # noqa: F401
 from pnmpc_core.description import default_config_dir
+from pnmpc_ros.ros_env import ensure_ros_environment
 
 
 def plant_diagnostics(domain: int, seconds: float, mode: str) -> subprocess.Popen[str]:
@@ -86,8 +86,21 @@ def run(mode: str, sample_time: float, seconds: float, domain: int, tmp: Path, p
         params["/**"]["ros__parameters"]["realtime_priority"] = 0
     params_path = tmp / f"suite_{mode}_{int(1 / sample_time)}.yaml"
     params_path.write_text(yaml.safe_dump(params))
-    start = [sys.executable, "-m", "pnmpc_ros.start", "--mode", mode, "--duration", "0", "--domain-id", str(domain),
-             "--localhost-only", "--quiet", "--params-file", str(params_path)]  # fmt: skip
+    start = [
+        sys.executable,
+        "-m",
+        "pnmpc_ros.start",
+        "--mode",
+        mode,
+        "--duration",
+        "0",
+        "--domain-id",
+        str(domain),
+        "--localhost-only",
+        "--quiet",
+        "--params-file",
+        str(params_path),
+    ]
     suite = subprocess.Popen(start, stdout=subprocess.PIPE, text=True)
     assert suite.stdout is not None
     t0 = time.monotonic()
@@ -111,16 +124,23 @@ def run(mode: str, sample_time: float, seconds: float, domain: int, tmp: Path, p
 
 
 def main() -> int:
+    ensure_ros_environment()  # for the child processes, which inherit it
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=20.0)
     ap.add_argument("--domain-id", type=int, default=77)
-    ap.add_argument("--no-priorities", action="store_true",
-                    help="every node on the normal scheduler (realtime_priority 0), as with realtime_priority unset")
-    ap.add_argument("--runs", default="realtime:500,realtime:1000,lockstep:500",
-                    help="comma-separated mode:rate_hz pairs")
+    ap.add_argument(
+        "--no-priorities",
+        action="store_true",
+        help="every node on the normal scheduler (realtime_priority 0), as with realtime_priority unset",
+    )
+    ap.add_argument(
+        "--runs", default="realtime:500,realtime:1000,lockstep:500", help="comma-separated mode:rate_hz pairs"
+    )
     args = ap.parse_args()
-    print("| mode | rate | samples | latency median (ms) | p99 (ms) | p99.9 (ms) | max (ms) | missed samples | miss rate "
-          "| overruns | bias held | no reference | fallbacks | sim s per wall s |")
+    print(
+        "| mode | rate | samples | latency median (ms) | p99 (ms) | p99.9 (ms) | max (ms) | missed samples | miss rate "
+        "| overruns | bias held | no reference | fallbacks | sim s per wall s |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as tmpd:
         tmp = Path(tmpd)
@@ -137,12 +157,14 @@ def main() -> int:
             sim_per_wall = float(d.get("t", 0)) / max(float(d.get("wall_s", 1)), 1e-9)
             miss = f"{100 * late / steps:.2f} %" if steps else "-"
             rt = mode == "realtime"
-            print(f"| {mode} | {rate} | {steps} | {float(d.get('latency_median_ms', 0)):.3f} "
-                  f"| {float(d.get('latency_p99_ms', 0)):.3f} | {float(d.get('latency_p999_ms', 0)):.3f} "
-                  f"| {float(d.get('latency_max_ms', 0)):.3f} | {late if rt else '-'} | {miss if rt else '-'} "
-                  f"| {d.get('overruns', '-') if rt else '-'} | {d.get('ctl_bias_held', '-')} "
-                  f"| {d.get('ctl_reference_short', '-')} | {d.get('ctl_fallbacks', '-')} | {sim_per_wall:.3f} |",
-                  flush=True)  # fmt: skip
+            print(
+                f"| {mode} | {rate} | {steps} | {float(d.get('latency_median_ms', 0)):.3f} "
+                f"| {float(d.get('latency_p99_ms', 0)):.3f} | {float(d.get('latency_p999_ms', 0)):.3f} "
+                f"| {float(d.get('latency_max_ms', 0)):.3f} | {late if rt else '-'} | {miss if rt else '-'} "
+                f"| {d.get('overruns', '-') if rt else '-'} | {d.get('ctl_bias_held', '-')} "
+                f"| {d.get('ctl_reference_short', '-')} | {d.get('ctl_fallbacks', '-')} | {sim_per_wall:.3f} |",
+                flush=True,
+            )
     print()
     print("CPU per sample (ms), user + system, over the middle of each run; two cores give 2 x the sample time:")
     print()

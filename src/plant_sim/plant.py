@@ -94,8 +94,8 @@ class PerturbationSettings:
 
     @property
     def is_nominal(self) -> bool:
-        return self.payload_mass == 1.0 and self.payload_inertia == 1.0 and all(
-            f == 1.0 for f in self.link_mass.values()
+        return (
+            self.payload_mass == 1.0 and self.payload_inertia == 1.0 and all(f == 1.0 for f in self.link_mass.values())
         )
 
 
@@ -157,9 +157,7 @@ def _rotation_wxyz(qw: np.ndarray) -> np.ndarray:
     return R.reshape(3, 3)
 
 
-def build_spec(
-    description: RobotDescription, settings: PlantSettings, joint_order: Sequence[str]
-) -> mujoco.MjSpec:
+def build_spec(description: RobotDescription, settings: PlantSettings, joint_order: Sequence[str]) -> mujoco.MjSpec:
     """The MuJoCo model of the description, ready to compile; actuators in tau's order."""
     spec = mujoco.MjSpec.from_string(build_urdf(description))
     spec.modelname = "pnmpc_plant"
@@ -199,16 +197,16 @@ def build_spec(
         if c.arm not in names:
             raise PlantError(f"contact.arm: no arm named {c.arm!r} (arms: {', '.join(names)})")
         # MuJoCo mixes the two geoms' contact parameters (max condim, max friction): set both.
-        contact_params = dict(
-            condim=1 if c.friction == 0.0 else 3,
-            friction=[c.friction, 0.0, 0.0],
-            solref=[c.timeconst_s, c.dampratio],
-        )
+        contact_params = {
+            "condim": 1 if c.friction == 0.0 else 3,
+            "friction": [c.friction, 0.0, 0.0],
+            "solref": [c.timeconst_s, c.dampratio],
+        }
         for g in spec.geoms:
             if g.parent.name == PAYLOAD_LINK:
                 g.conaffinity = _CONTACT_BIT
-                for k, val in contact_params.items():
-                    setattr(g, k, val)
+                for attr, val in contact_params.items():
+                    setattr(g, attr, val)
         ee = spec.body(f"{c.arm}_ee")
         ee.add_geom(
             name="contact_sphere",
@@ -364,8 +362,14 @@ class Plant:
 
     def _instability_warnings(self) -> int:
         w = self.data.warning
-        return sum(w[k].number for k in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
-                                         mujoco.mjtWarning.mjWARN_BADQACC))  # fmt: skip
+        return sum(
+            w[k].number
+            for k in (
+                mujoco.mjtWarning.mjWARN_BADQPOS,
+                mujoco.mjtWarning.mjWARN_BADQVEL,
+                mujoco.mjtWarning.mjWARN_BADQACC,
+            )
+        )
 
     def forward_acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """Pinocchio's a = dv/dt at (q, v, tau), computed by MuJoCo (for cross-checks)."""

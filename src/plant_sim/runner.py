@@ -22,7 +22,7 @@ def zero_controller(n_tau: int) -> Controller:
     """The zero input: the robot coasts."""
     zero = np.zeros(n_tau)
 
-    def control(t: float, meas: Measurement) -> np.ndarray:
+    def control(_t: float, _meas: Measurement) -> np.ndarray:
         return zero
 
     return control
@@ -63,12 +63,12 @@ def run(
     if not duration_s > 0:
         raise PlantError(f"duration must be positive, got {duration_s}")
     ratio = control_period_s / plant.timestep
-    n_sub = int(round(ratio))
+    n_sub = round(ratio)
     if n_sub < 1 or abs(ratio - n_sub) > 1e-9 * max(ratio, 1.0):
         raise PlantError(
             f"control period {control_period_s} s is not a whole multiple of the plant step {plant.timestep} s"
         )
-    n_samples = int(round(duration_s / control_period_s))
+    n_samples = round(duration_s / control_period_s)
     traj = Trajectory()
     t0 = plant.t
     report_every = max(1, n_samples // 200)

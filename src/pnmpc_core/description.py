@@ -118,7 +118,7 @@ class Arm:
             raise SettingsValueError(
                 "initial_q_rad", f"has {len(self.initial_q_rad)} values for {len(self.joints)} joints"
             )
-        for k, (q, j) in enumerate(zip(self.initial_q_rad, self.joints)):
+        for k, (q, j) in enumerate(zip(self.initial_q_rad, self.joints, strict=True)):
             if abs(q) > j.position_limit_rad:
                 raise SettingsValueError(f"initial_q_rad[{k}]", f"{q} is outside +-{j.position_limit_rad}")
 

@@ -103,7 +103,7 @@ class RobotModel:
         q[0:3] = sc.initial_position_m
         R = euler.rotation_from_euler132(np.asarray(sc.initial_euler132_rad))
         q[3:7] = pin.Quaternion(R).coeffs()
-        for arm, sl in zip(self.description.arms, self.layout.arm_q):
+        for arm, sl in zip(self.description.arms, self.layout.arm_q, strict=True):
             q[sl] = arm.initial_q_rad
         return q, np.zeros(self.layout.n_v)
 

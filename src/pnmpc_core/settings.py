@@ -10,16 +10,20 @@ raise :class:`SettingsValueError`, which the loader re-raises with the file and 
 from __future__ import annotations
 
 import dataclasses
+import math
 import types
 import typing
 from pathlib import Path
-from typing import Any, TypeVar, Union, get_args, get_origin, get_type_hints
+from typing import TYPE_CHECKING, Any, TypeVar, Union, get_args, get_origin, get_type_hints
 
 import yaml
 
 from .errors import PnmpcError
 
-T = TypeVar("T")
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
+
+T = TypeVar("T", bound="DataclassInstance")
 
 
 class SettingsValueError(ValueError):
@@ -51,7 +55,7 @@ def _convert(value: Any, tp: Any, key: str, source: str) -> Any:
         if len(non_none) == 1:
             return _convert(value, non_none[0], key, source)
         raise PnmpcError(f"{source}: {key}: unsupported union type {tp}")
-    if dataclasses.is_dataclass(tp):
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         return from_mapping(tp, value, source=source, prefix=key)
     if origin is tuple:
         args = get_args(tp)
@@ -61,20 +65,17 @@ def _convert(value: Any, tp: Any, key: str, source: str) -> Any:
             return tuple(_convert(v, args[0], _join(key, i), source) for i, v in enumerate(value))
         if len(value) != len(args):
             raise PnmpcError(f"{source}: {key}: expected {len(args)} values, got {len(value)}")
-        return tuple(_convert(v, a, _join(key, i), source) for i, (v, a) in enumerate(zip(value, args)))
+        return tuple(_convert(v, a, _join(key, i), source) for i, (v, a) in enumerate(zip(value, args, strict=True)))
     if origin is dict:
         ktp, vtp = get_args(tp)
         if not isinstance(value, dict):
             raise PnmpcError(f"{source}: {key}: expected a mapping, got {type(value).__name__}")
-        return {
-            _convert(k, ktp, key, source): _convert(v, vtp, _join(key, str(k)), source)
-            for k, v in value.items()
-        }
+        return {_convert(k, ktp, key, source): _convert(v, vtp, _join(key, str(k)), source) for k, v in value.items()}
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise PnmpcError(f"{source}: {key}: expected a number, got {type(value).__name__} {value!r}")
         out = float(value)
-        if out != out or out in (float("inf"), float("-inf")):
+        if not math.isfinite(out):
             raise PnmpcError(f"{source}: {key}: must be finite, got {value!r}")
         return out
     if tp is int:
@@ -105,12 +106,10 @@ def from_mapping(cls: type[T], data: Any, *, source: str = "<settings>", prefix:
         where = prefix or "top level"
         raise PnmpcError(f"{source}: {where}: expected a mapping, got {type(data).__name__}")
     hints = get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}  # type: ignore[arg-type]
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
     unknown = sorted(set(map(str, data)) - set(fields))
     if unknown:
-        raise PnmpcError(
-            f"{source}: {_join(prefix, unknown[0])}: unknown key (allowed: {', '.join(sorted(fields))})"
-        )
+        raise PnmpcError(f"{source}: {_join(prefix, unknown[0])}: unknown key (allowed: {', '.join(sorted(fields))})")
     kwargs: dict[str, Any] = {}
     for name, f in fields.items():
         key = _join(prefix, name)

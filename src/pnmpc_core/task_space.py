@@ -68,9 +68,21 @@ def task_dynamics(model: RobotModel, ws: Workspace, q: np.ndarray, v: np.ndarray
     Gamma = Jbar.T @ CJbar - Lambda @ (Jdot @ Jbar)
     eta_N = Lambda @ ((JMinv @ C - Jdot) @ (N @ v))
     return TaskDynamics(
-        M=M, C=C, J=J, Jdot=Jdot, Minv=Minv, Lambda=Lambda, Lambda_inv=Lambda_inv, Jbar=Jbar, N=N,
-        Gamma=Gamma, eta_N=eta_N, mu=ws.mu.copy(), mudot=ws.mudot.copy(), v=v.copy(),
-    )  # fmt: skip
+        M=M,
+        C=C,
+        J=J,
+        Jdot=Jdot,
+        Minv=Minv,
+        Lambda=Lambda,
+        Lambda_inv=Lambda_inv,
+        Jbar=Jbar,
+        N=N,
+        Gamma=Gamma,
+        eta_N=eta_N,
+        mu=ws.mu.copy(),
+        mudot=ws.mudot.copy(),
+        v=v.copy(),
+    )
 
 
 def joint_torque(td: TaskDynamics, F: np.ndarray, null_space_damping: float) -> np.ndarray:

@@ -11,17 +11,18 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from .description import BASE_LINK, Body, RobotDescription
 
 PAYLOAD_LINK = "payload"
 
 
-def _fmt(values: object) -> str:
-    return " ".join(repr(float(x)) for x in np.ravel(values))  # type: ignore[arg-type]
+def _fmt(values: ArrayLike) -> str:
+    return " ".join(repr(float(x)) for x in np.ravel(values))
 
 
-def _origin(parent: ET.Element, xyz: object, rpy: object = (0.0, 0.0, 0.0)) -> None:
+def _origin(parent: ET.Element, xyz: ArrayLike, rpy: ArrayLike = (0.0, 0.0, 0.0)) -> None:
     ET.SubElement(parent, "origin", xyz=_fmt(xyz), rpy=_fmt(rpy))
 
 
@@ -36,9 +37,13 @@ def _link(robot: ET.Element, name: str, body: Body | None, rgba: str) -> None:
     ET.SubElement(
         inertial,
         "inertia",
-        ixx=repr(float(i[0, 0])), ixy=repr(float(i[0, 1])), ixz=repr(float(i[0, 2])),
-        iyy=repr(float(i[1, 1])), iyz=repr(float(i[1, 2])), izz=repr(float(i[2, 2])),
-    )  # fmt: skip
+        ixx=repr(float(i[0, 0])),
+        ixy=repr(float(i[0, 1])),
+        ixz=repr(float(i[0, 2])),
+        iyy=repr(float(i[1, 1])),
+        iyz=repr(float(i[1, 2])),
+        izz=repr(float(i[2, 2])),
+    )
     for tag in ("visual", "collision"):
         el = ET.SubElement(link, tag)
         _origin(el, body.com_m)
@@ -49,7 +54,7 @@ def _link(robot: ET.Element, name: str, body: Body | None, rgba: str) -> None:
             ET.SubElement(mat, "color", rgba=rgba)
 
 
-def _fixed(robot: ET.Element, name: str, parent: str, child: str, xyz: object, rpy: object = (0, 0, 0)) -> None:
+def _fixed(robot: ET.Element, name: str, parent: str, child: str, xyz: ArrayLike, rpy: ArrayLike = (0, 0, 0)) -> None:
     j = ET.SubElement(robot, "joint", name=name, type="fixed")
     _origin(j, xyz, rpy)
     ET.SubElement(j, "parent", link=parent)
@@ -62,8 +67,15 @@ def build_urdf(desc: RobotDescription, *, name: str = "pnmpc_space_robot") -> st
     # MuJoCo's URDF importer reads this element (urdfdom ignores it): keep every link a body
     # and the inertias exactly as written, so that MuJoCo and Pinocchio see the same robot.
     mj = ET.SubElement(robot, "mujoco")
-    ET.SubElement(mj, "compiler", fusestatic="false", discardvisual="true", balanceinertia="false",
-                  inertiafromgeom="false", autolimits="true")  # fmt: skip
+    ET.SubElement(
+        mj,
+        "compiler",
+        fusestatic="false",
+        discardvisual="true",
+        balanceinertia="false",
+        inertiafromgeom="false",
+        autolimits="true",
+    )
     _link(robot, BASE_LINK, desc.spacecraft.body, "0.75 0.75 0.78 1")
     colours = ["0.20 0.45 0.85 1", "0.85 0.35 0.20 1", "0.25 0.70 0.35 1", "0.60 0.30 0.75 1"]
     for a_idx, arm in enumerate(desc.arms):

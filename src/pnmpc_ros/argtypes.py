@@ -12,7 +12,9 @@ from pathlib import Path
 from .errors import SuiteError
 
 
-def number(kind: type, minimum: float, *, strict: bool, message: str) -> Callable[[str], float | int]:
+def number(
+    kind: type[int] | type[float], minimum: float, *, strict: bool, message: str
+) -> Callable[[str], float | int]:
     """An argparse type: a finite int or float, >= (or > when strict) minimum."""
     noun = "an integer" if kind is int else "a number"
 

@@ -26,7 +26,7 @@ class ProgressBar:
         if now - self._last_draw < 0.1 and fraction < 1.0:  # redraw at most 10 times a second
             return
         self._last_draw = now
-        filled = int(round(self.width * fraction))
+        filled = round(self.width * fraction)
         elapsed = now - self._start
         eta = f"{elapsed * (1.0 - fraction) / fraction:6.1f}s" if fraction > 0 else "   --"
         bar = "#" * filled + "-" * (self.width - filled)

@@ -108,8 +108,9 @@ def _save(fig: Figure, path: str | Path) -> Path:
     return out
 
 
-def paper_figure(arrays: dict[str, np.ndarray], layout: TaskLayout, path: str | Path, *, title: str,
-                 arm: str = "left") -> Path:  # fmt: skip
+def paper_figure(
+    arrays: dict[str, np.ndarray], layout: TaskLayout, path: str | Path, *, title: str, arm: str = "left"
+) -> Path:
     """The paper's Figs 3, 4 and 6 (A-H) for one run."""
     t = arrays["t"]
     p, r = arrays["ee_position"], arrays["ee_reference"]

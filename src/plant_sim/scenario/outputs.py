@@ -15,8 +15,8 @@ from .figures import overview_figure, paper_figure, storage_figure
 
 def conservation(model: RobotModel, q: np.ndarray, v: np.ndarray) -> dict[str, np.ndarray]:
     ws = model.create_workspace()
-    E = np.array([kinetic_energy(model, ws, qk, vk) for qk, vk in zip(q, v)])
-    P = [momentum_world(model, ws, qk, vk) for qk, vk in zip(q, v)]
+    E = np.array([kinetic_energy(model, ws, qk, vk) for qk, vk in zip(q, v, strict=True)])
+    P = [momentum_world(model, ws, qk, vk) for qk, vk in zip(q, v, strict=True)]
     L = np.array([p[0] for p in P])
     H = np.array([p[1] for p in P])
 
@@ -32,7 +32,7 @@ def conservation(model: RobotModel, q: np.ndarray, v: np.ndarray) -> dict[str, n
 def write_run(out: Path, model: RobotModel, arrays: dict[str, np.ndarray], metrics: dict, title: str) -> dict:
     metrics = dict(metrics)
     (out / "robot.urdf").write_text(model.urdf)
-    np.savez_compressed(out / "trajectory.npz", **arrays)
+    np.savez_compressed(out / "trajectory.npz", allow_pickle=True, **arrays)
     if metrics["controller"] == "zero":  # coasting: momentum and energy must be conserved
         drift = conservation(model, arrays["q"], arrays["v"])
         for key, series in drift.items():
@@ -43,5 +43,3 @@ def write_run(out: Path, model: RobotModel, arrays: dict[str, np.ndarray], metri
         paper_figure(arrays, model.layout, out / "tracking.png", title=title, arm=metrics["tracked_arm"])
         storage_figure(arrays, out / "passivity.png", title=title)
     return metrics
-
-

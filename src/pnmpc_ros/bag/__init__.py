@@ -12,5 +12,13 @@ from .metadata import TopicInfo, check_new_bag_dir, prepare_bag_dir
 from .reader import BagMessage, BagReader, BagSummary
 from .writer import BagWriter
 
-__all__ = ["BagError", "BagMessage", "BagReader", "BagSummary", "BagWriter", "TopicInfo", "check_new_bag_dir",
-           "prepare_bag_dir"]
+__all__ = [
+    "BagError",
+    "BagMessage",
+    "BagReader",
+    "BagSummary",
+    "BagWriter",
+    "TopicInfo",
+    "check_new_bag_dir",
+    "prepare_bag_dir",
+]

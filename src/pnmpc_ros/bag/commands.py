@@ -17,21 +17,27 @@ from .reader import BagReader, BagSummary
 
 
 def _human_bytes(n: int) -> str:
-    for unit in ("B", "KiB", "MiB", "GiB"):
-        if n < 1024 or unit == "GiB":
-            return f"{n:.1f} {unit}" if unit != "B" else f"{n} B"
-        n /= 1024  # type: ignore[assignment]
-    return f"{n} B"
+    if n < 1024:
+        return f"{n} B"
+    size = n / 1024
+    for unit in ("KiB", "MiB"):
+        if size < 1024:
+            return f"{size:.1f} {unit}"
+        size /= 1024
+    return f"{size:.1f} GiB"
 
 
 def info_text(summary: BagSummary, path: Path) -> str:
     start = dt.datetime.fromtimestamp(summary.start_ns * 1e-9, tz=dt.UTC)
     end = dt.datetime.fromtimestamp(summary.end_ns * 1e-9, tz=dt.UTC)
+    complete = (
+        "yes" if summary.complete else "NO: the recorder did not finish (no summary); read up to the last whole record"
+    )
+    size = _human_bytes(summary.size_bytes)
     lines = [
         f"Bag:          {path}",
-        f"File:         {summary.file.name} ({_human_bytes(summary.size_bytes)}, {summary.chunks} chunks, "
-        f"{summary.compression})",
-        f"Complete:     {'yes' if summary.complete else 'NO: the recorder did not finish (no summary); read up to the last whole record'}",
+        f"File:         {summary.file.name} ({size}, {summary.chunks} chunks, {summary.compression})",
+        f"Complete:     {complete}",
         f"Duration:     {summary.duration_s:.3f} s",
         f"Start:        {start.isoformat(timespec='milliseconds')} ({summary.start_ns} ns)",
         f"End:          {end.isoformat(timespec='milliseconds')} ({summary.end_ns} ns)",
@@ -54,11 +60,23 @@ def cmd_info(args: argparse.Namespace) -> int:
     reader = BagReader(Path(args.bag))
     if args.json:
         s = reader.summary
-        print(json.dumps({"bag": str(args.bag), "complete": s.complete, "duration_s": s.duration_s,
-                          "start_ns": s.start_ns, "end_ns": s.end_ns, "messages": s.message_count,
-                          "chunks": s.chunks, "compression": s.compression, "size_bytes": s.size_bytes,
-                          "topics": {n: {"type": t.type, "count": t.count} for n, t in s.topics.items()}},
-                         indent=2))  # fmt: skip
+        print(
+            json.dumps(
+                {
+                    "bag": str(args.bag),
+                    "complete": s.complete,
+                    "duration_s": s.duration_s,
+                    "start_ns": s.start_ns,
+                    "end_ns": s.end_ns,
+                    "messages": s.message_count,
+                    "chunks": s.chunks,
+                    "compression": s.compression,
+                    "size_bytes": s.size_bytes,
+                    "topics": {n: {"type": t.type, "count": t.count} for n, t in s.topics.items()},
+                },
+                indent=2,
+            )
+        )
     else:
         print(info_text(reader.summary, Path(args.bag)))
     return 0
@@ -96,8 +114,10 @@ def cmd_plot(args: argparse.Namespace) -> int:
         raise BagError(f"--arm {args.arm}: the robot has arms {', '.join(model.layout.arm_names)}")
     urdf = robot_description(reader)
     if urdf is not None and urdf != model.urdf:
-        raise BagError(f"bag {args.bag}: its /robot_description is not the robot of {args.config} "
-                       "(pass the robot YAML the run was made with, --config)")  # fmt: skip
+        raise BagError(
+            f"bag {args.bag}: its /robot_description is not the robot of {args.config} "
+            "(pass the robot YAML the run was made with, --config)"
+        )
     msgs = decode_run(reader, args.arm)
     arrays, incomplete = run_arrays(model, msgs, args.arm)
     if len(arrays["t"]) < 2:
@@ -105,11 +125,17 @@ def cmd_plot(args: argparse.Namespace) -> int:
     controller = args.controller or "pnmpc"
     out = prepare_out(Path(args.out), args.overwrite)
     metrics = scenario_metrics(arrays, controller=controller)
-    metrics.update(tracked_arm=args.arm, source=f"pnmpc plot {args.bag}", incomplete_samples=incomplete,
-                   bag_complete=reader.summary.complete)  # fmt: skip
+    metrics.update(
+        tracked_arm=args.arm,
+        source=f"pnmpc plot {args.bag}",
+        incomplete_samples=incomplete,
+        bag_complete=reader.summary.complete,
+    )
     m = write_run(out, model, arrays, metrics, f"{controller} over DDS, from bag {Path(args.bag).name}")
-    print(f"wrote {out}: robot.urdf, trajectory.npz, metrics.json and figures ({m['samples']} samples"
-          f"{f', {incomplete} incomplete left out' if incomplete else ''})")  # fmt: skip
+    print(
+        f"wrote {out}: robot.urdf, trajectory.npz, metrics.json and figures ({m['samples']} samples"
+        f"{f', {incomplete} incomplete left out' if incomplete else ''})"
+    )
     if m.get("rms_position_error_m") is not None:
         print(f"RMS error {1e3 * m['rms_position_error_m']:.4f} mm over t >= 2 s, settling {m['settling_time_s']} s")
     return 0
@@ -123,7 +149,8 @@ def robot_description(reader: BagReader) -> str | None:
     from std_msgs.msg import String
 
     for msg in reader.messages([name]):
-        return deserialize_message(msg.data, String).data
+        text: str = deserialize_message(msg.data, String).data
+        return text
     return None
 
 

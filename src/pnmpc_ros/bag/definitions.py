@@ -12,9 +12,25 @@ from .errors import BagError
 
 #: What separates a message definition from each of its dependencies (rosbag2, gencpp, Foxglove).
 DEFINITION_SEPARATOR = "=" * 80
-PRIMITIVES = frozenset(("bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
-                        "int32", "uint32", "int64", "uint64", "string", "wstring"))
-
+PRIMITIVES = frozenset(
+    (
+        "bool",
+        "byte",
+        "char",
+        "float32",
+        "float64",
+        "int8",
+        "uint8",
+        "int16",
+        "uint16",
+        "int32",
+        "uint32",
+        "int64",
+        "uint64",
+        "string",
+        "wstring",
+    )
+)
 
 
 def _share_dirs() -> list[Path]:
@@ -71,7 +87,7 @@ def message_definition(type_name: str) -> str:
     out = [text]
 
     def visit(t: str, body: str) -> None:
-        for dep in sorted(set(_field_types(body, t.split("/")[0]))):
+        for dep in sorted(set(_field_types(body, t.split("/", maxsplit=1)[0]))):
             if dep in seen:
                 continue
             seen.add(dep)
@@ -87,7 +103,7 @@ def type_hash(type_name: str) -> str:
     """The type's RIHS01 hash, as rosidl generated it next to the .msg (what rosbag2 records)."""
     root = "/".join(split_type(type_name))
     try:
-        hashes = json.loads(_interface_file(root, "json").read_text())["type_hashes"]
+        hashes: list[dict[str, str]] = json.loads(_interface_file(root, "json").read_text())["type_hashes"]
         return next(h["hash_string"] for h in hashes if h["type_name"] == root)
     except (BagError, KeyError, StopIteration, ValueError):
         return ""

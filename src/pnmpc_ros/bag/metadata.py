@@ -28,8 +28,17 @@ INFINITE = {"sec": 9223372036, "nsec": 854775807}
 # ---- QoS -----------------------------------------------------------------------------------
 
 #: rosbag2's (Jazzy) QoS keys, in the order it writes them.
-QOS_KEYS = ("history", "depth", "reliability", "durability", "deadline", "lifespan", "liveliness",
-            "liveliness_lease_duration", "avoid_ros_namespace_conventions")  # fmt: skip
+QOS_KEYS = (
+    "history",
+    "depth",
+    "reliability",
+    "durability",
+    "deadline",
+    "lifespan",
+    "liveliness",
+    "liveliness_lease_duration",
+    "avoid_ros_namespace_conventions",
+)
 
 
 def qos_yaml(profiles: Sequence[dict[str, Any]]) -> str:
@@ -77,8 +86,9 @@ class TopicInfo:
         }
 
 
-def metadata_document(file_name: str, topics: Sequence[TopicInfo], start_ns: int, end_ns: int,
-                      compression: str) -> dict[str, Any]:  # fmt: skip
+def metadata_document(
+    file_name: str, topics: Sequence[TopicInfo], start_ns: int, end_ns: int, compression: str
+) -> dict[str, Any]:
     """``metadata.yaml`` as rosbag2_storage writes version 9."""
     count = sum(t.count for t in topics)
     start = start_ns if count else 0
@@ -95,8 +105,14 @@ def metadata_document(file_name: str, topics: Sequence[TopicInfo], start_ns: int
             "compression_format": "",
             "compression_mode": "",
             "relative_file_paths": [file_name],
-            "files": [{"path": file_name, "starting_time": {"nanoseconds_since_epoch": start},
-                       "duration": {"nanoseconds": duration}, "message_count": count}],  # fmt: skip
+            "files": [
+                {
+                    "path": file_name,
+                    "starting_time": {"nanoseconds_since_epoch": start},
+                    "duration": {"nanoseconds": duration},
+                    "message_count": count,
+                }
+            ],
             "custom_data": {"pnmpc.chunk_compression": compression},
             "ros_distro": ROS_DISTRO,
         }

@@ -15,14 +15,14 @@ import signal
 import sys
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any
 
 # rclpy may be imported here: importing pnmpc_ros has set up its environment.
 import rclpy
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.publisher import Publisher
 from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock
 
@@ -49,14 +49,14 @@ class Player(Node):
         super().__init__(name)
         self.reader = reader
         self.topics = reader.require_topics(topics)
-        self.publishers_by_topic: dict[str, Any] = {}
+        self.publishers_by_topic: dict[str, Publisher] = {}
         for t in self.topics:
             info = reader.summary.topics[t]
             where = f"bag {reader.path}: topic {t}"
             qos = qos_from_dict(info.offered_qos[0], where) if info.offered_qos else QoSProfile(depth=10)
             qos.depth = max(qos.depth, PUBLISHER_DEPTH)
             self.publishers_by_topic[t] = self.create_publisher(message_class(info.type), t, qos)
-        self.clock_pub = None
+        self.clock_pub: Publisher | None = None
         self.published = dict.fromkeys(self.topics, 0)
 
     def enable_clock(self) -> None:
@@ -78,8 +78,9 @@ class Player(Node):
         t_end = time.monotonic() + timeout_s
         last, since = None, time.monotonic()
         while True:
-            state = {t: (p.get_subscription_count(), self.count_subscribers(t))
-                     for t, p in self.publishers_by_topic.items()}  # fmt: skip
+            state = {
+                t: (p.get_subscription_count(), self.count_subscribers(t)) for t, p in self.publishers_by_topic.items()
+            }
             if state != last:
                 last, since = state, time.monotonic()
             quiet = time.monotonic() - since >= SETTLE_S
@@ -92,12 +93,20 @@ class Player(Node):
                 return self.unmatched()
             time.sleep(0.02)
 
-    def play(self, *, rate: float = 1.0, start_s: float = 0.0, loop: bool = False, clock_hz: float = 0.0,
-             stop: threading.Event | None = None, on_progress: Any = None) -> int:  # fmt: skip
+    def play(
+        self,
+        *,
+        rate: float = 1.0,
+        start_s: float = 0.0,
+        loop: bool = False,
+        clock_hz: float = 0.0,
+        stop: threading.Event | None = None,
+        on_progress: Callable[[float, int], None] | None = None,
+    ) -> int:
         """Publish until the end (or ``stop``); the number of messages published."""
         stop = stop or threading.Event()
         summary = self.reader.summary
-        first_ns = summary.start_ns + int(round(start_s * 1e9))
+        first_ns = summary.start_ns + round(start_s * 1e9)
         total = 0
         clock_period = 1.0 / clock_hz if clock_hz > 0 else math.inf
         while not stop.is_set():
@@ -139,11 +148,21 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--start", type=non_negative_float, default=0.0, help="skip this many seconds of the bag")
     ap.add_argument("--loop", action="store_true", help="play again from the start, until Ctrl-C")
     ap.add_argument("--topics", nargs="+", default=None, metavar="TOPIC", help="play only these topics")
-    ap.add_argument("--clock", type=positive_float, nargs="?", const=40.0, default=None, metavar="HZ",
-                    help="publish /clock with the bag's time at HZ (default 40 when given)")  # fmt: skip
-    ap.add_argument("--wait", type=non_negative_float, default=5.0,
-                    help="seconds to wait for running subscribers to match (default 5; "
-                    "the whole time when none appears)")  # fmt: skip
+    ap.add_argument(
+        "--clock",
+        type=positive_float,
+        nargs="?",
+        const=40.0,
+        default=None,
+        metavar="HZ",
+        help="publish /clock with the bag's time at HZ (default 40 when given)",
+    )
+    ap.add_argument(
+        "--wait",
+        type=non_negative_float,
+        default=5.0,
+        help="seconds to wait for running subscribers to match (default 5; the whole time when none appears)",
+    )
     add_dds_options(ap)
     ap.add_argument("--quiet", action="store_true")
     return ap
@@ -156,8 +175,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         reader = BagReader(Path(args.bag))
         topics = reader.require_topics(args.topics)
         if not reader.summary.complete:
-            print(f"pnmpc replay: warning: bag {args.bag} is incomplete (its recorder did not finish); "
-                  f"playing the {reader.summary.message_count} messages up to where it stops", file=sys.stderr)  # fmt: skip
+            print(
+                f"pnmpc replay: warning: bag {args.bag} is incomplete (its recorder did not finish); "
+                f"playing the {reader.summary.message_count} messages up to where it stops",
+                file=sys.stderr,
+            )
         if args.start > reader.summary.duration_s:
             raise BagError(f"--start {args.start:g}: the bag lasts only {reader.summary.duration_s:.3f} s")
     except BagError as exc:
@@ -182,8 +204,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             player.enable_clock()
         left = player.wait_for_subscribers(args.wait)
         for t, (matched, seen) in left.items():
-            print(f"pnmpc replay: {t}: {seen - matched} of {seen} subscribers did not match in {args.wait:g} s "
-                  "(incompatible QoS?); playing anyway", file=sys.stderr)  # fmt: skip
+            print(
+                f"pnmpc replay: {t}: {seen - matched} of {seen} subscribers did not match in {args.wait:g} s "
+                "(incompatible QoS?); playing anyway",
+                file=sys.stderr,
+            )
         duration = reader.summary.duration_s - args.start
         last = [0.0]
 
@@ -194,8 +219,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                 print(f"pnmpc replay: {t:7.2f} / {duration:.2f} s, {n} messages", flush=True)
 
         try:
-            total = player.play(rate=args.rate, start_s=args.start, loop=args.loop, clock_hz=args.clock or 0.0,
-                                stop=stop, on_progress=progress)  # fmt: skip
+            total = player.play(
+                rate=args.rate,
+                start_s=args.start,
+                loop=args.loop,
+                clock_hz=args.clock or 0.0,
+                stop=stop,
+                on_progress=progress,
+            )
         except BagError as exc:
             print(f"pnmpc replay: error: {exc}", file=sys.stderr)
             total, status = 0, 2

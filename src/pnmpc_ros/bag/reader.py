@@ -10,14 +10,15 @@ from __future__ import annotations
 import os
 import struct
 from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import BinaryIO
 
 import yaml
 from mcap.exceptions import McapError
 from mcap.reader import SeekingReader
-from mcap.records import Channel, Chunk, Footer, Header, Message, Schema
+from mcap.records import Channel, Chunk, Footer, Header, McapRecord, Message, Schema
 from mcap.stream_reader import StreamReader, breakup_chunk
 
 from .errors import BagError
@@ -84,7 +85,9 @@ class BagReader:
         if not self.path.exists():
             raise BagError(f"bag {self.path}: does not exist")
         if self.path.is_file():
-            raise BagError(f"bag {self.path}: is a file; a rosbag2 bag is a folder with {METADATA_FILE} and a .mcap file")
+            raise BagError(
+                f"bag {self.path}: is a file; a rosbag2 bag is a folder with {METADATA_FILE} and a .mcap file"
+            )
         meta_path = self.path / METADATA_FILE
         _require(meta_path.is_file(), str(self.path), f"no {METADATA_FILE} (not a rosbag2 bag)")
         try:
@@ -92,31 +95,37 @@ class BagReader:
         except (yaml.YAMLError, UnicodeDecodeError) as exc:
             raise BagError(f"{meta_path}: not valid YAML: {exc}") from None
         info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
-        _require(isinstance(info, dict), str(meta_path), "no rosbag2_bagfile_information (not a rosbag2 bag)")
+        if not isinstance(info, dict):
+            raise BagError(f"{meta_path}: no rosbag2_bagfile_information (not a rosbag2 bag)")
         version = info.get("version")
-        _require(isinstance(version, int) and 1 <= version <= METADATA_VERSION, str(meta_path),
-                 f"metadata version {version!r} is not one this reader knows (1..{METADATA_VERSION})")  # fmt: skip
-        _require(info.get("storage_identifier") == "mcap", str(meta_path),
-                 f"storage {info.get('storage_identifier')!r}: only mcap bags are read")  # fmt: skip
+        _require(
+            isinstance(version, int) and 1 <= version <= METADATA_VERSION,
+            str(meta_path),
+            f"metadata version {version!r} is not one this reader knows (1..{METADATA_VERSION})",
+        )
+        _require(
+            info.get("storage_identifier") == "mcap",
+            str(meta_path),
+            f"storage {info.get('storage_identifier')!r}: only mcap bags are read",
+        )
         files = info.get("relative_file_paths")
-        _require(isinstance(files, list) and len(files) >= 1 and all(isinstance(f, str) for f in files),
-                 str(meta_path), "relative_file_paths is not a list of file names")  # fmt: skip
+        if not (isinstance(files, list) and len(files) >= 1 and all(isinstance(f, str) for f in files)):
+            raise BagError(f"{meta_path}: relative_file_paths is not a list of file names")
         _require(len(files) == 1, str(meta_path), f"{len(files)} files: split bags are not supported")
         self.file = self.path / files[0]
         _require(self.file.is_file(), str(meta_path), f"lists {files[0]}, which is missing")
         self.summary = self._scan()
 
     # The file is read twice at most: once here (channels, counts, completeness), once per iteration.
-    def _open_stream(self) -> Any:
-        f = open(self.file, "rb")
-        head = f.read(len(MCAP_MAGIC))
-        if head != MCAP_MAGIC:
-            f.close()
-            raise BagError(f"{self.file}: not an MCAP file (bad magic)")
-        f.seek(0)
-        return f
+    @contextmanager
+    def _open_stream(self) -> Iterator[BinaryIO]:
+        with open(self.file, "rb") as f:
+            if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+                raise BagError(f"{self.file}: not an MCAP file (bad magic)")
+            f.seek(0)
+            yield f
 
-    def _complete(self, f: Any) -> bool:
+    def _complete(self, f: BinaryIO) -> bool:
         size = os.fstat(f.fileno()).st_size
         if size < 2 * len(MCAP_MAGIC) + 1 + 8 + 20:
             return False
@@ -125,7 +134,7 @@ class BagReader:
         f.seek(0)
         return ok
 
-    def _records(self, f: Any) -> Iterator[Any]:
+    def _records(self, f: BinaryIO) -> Iterator[McapRecord]:
         """Records in file order, chunks opened (and counted in ``self._chunks_seen``); stops
         quietly where a crash cut the file off."""
         reader = StreamReader(f, skip_magic=False, emit_chunks=True, validate_crcs=True)
@@ -143,7 +152,7 @@ class BagReader:
         except MCAP_ERRORS as exc:
             if self._complete_flag:  # a finished file must read to its end
                 raise BagError(f"{self.file}: corrupt MCAP: {exc}") from None
-            pass  # the cut-off tail: what came before it stands
+            # the cut-off tail: what came before it stands
 
     def _scan(self) -> BagSummary:
         with self._open_stream() as f:
@@ -187,16 +196,20 @@ class BagReader:
         self._channel_topic: dict[int, tuple[str, str]] = {}
         for cid, ch in channels.items():
             where = f"{self.file}: channel {ch.topic}"
-            _require(ch.message_encoding == MESSAGE_ENCODING, where, f"message encoding {ch.message_encoding!r}, not cdr")
+            _require(
+                ch.message_encoding == MESSAGE_ENCODING, where, f"message encoding {ch.message_encoding!r}, not cdr"
+            )
             schema = schemas.get(ch.schema_id)
-            _require(schema is not None and schema.encoding == SCHEMA_ENCODING, where, "schema missing or not ros2msg")
+            if schema is None or schema.encoding != SCHEMA_ENCODING:
+                raise BagError(f"{where}: schema missing or not ros2msg")
             qos = parse_qos_yaml(ch.metadata.get("offered_qos_profiles", ""), where)
-            topics[ch.topic] = TopicInfo(ch.topic, schema.name, qos, ch.metadata.get("topic_type_hash", ""),
-                                         counts.get(cid, 0))  # fmt: skip
+            topics[ch.topic] = TopicInfo(
+                ch.topic, schema.name, qos, ch.metadata.get("topic_type_hash", ""), counts.get(cid, 0)
+            )
             self._channel_topic[cid] = (ch.topic, schema.name)
         return BagSummary(topics, start or 0, end, self._complete_flag, self.file, size, chunks, compression)
 
-    def _check_header(self, f: Any) -> None:
+    def _check_header(self, f: BinaryIO) -> None:
         """The first record must be the header of the ros2 profile."""
         try:
             rec = next(iter(StreamReader(f, skip_magic=False).records), None)
@@ -213,8 +226,9 @@ class BagReader:
             return sorted(self.summary.topics)
         unknown = [t for t in topics if t not in self.summary.topics]
         if unknown:
-            raise BagError(f"bag {self.path}: no topic {', '.join(unknown)} "
-                           f"(it has {', '.join(sorted(self.summary.topics))})")  # fmt: skip
+            raise BagError(
+                f"bag {self.path}: no topic {', '.join(unknown)} (it has {', '.join(sorted(self.summary.topics))})"
+            )
         return list(topics)
 
     def messages(self, topics: Sequence[str] | None = None, start_ns: int | None = None) -> Iterator[BagMessage]:
@@ -225,7 +239,8 @@ class BagReader:
                 try:
                     it = SeekingReader(f).iter_messages(topics=sorted(wanted), start_time=start_ns, log_time_order=True)
                     for _schema, ch, msg in it:
-                        yield BagMessage(ch.topic, _schema.name, msg.data, msg.log_time, msg.publish_time, msg.sequence)
+                        topic, type_name = self._channel_topic[ch.id]  # every channel has its schema: see _scan
+                        yield BagMessage(topic, type_name, msg.data, msg.log_time, msg.publish_time, msg.sequence)
                 except MCAP_ERRORS as exc:
                     raise BagError(f"{self.file}: corrupt MCAP: {exc}") from None
                 return
@@ -235,6 +250,8 @@ class BagReader:
                 if isinstance(rec, Message) and rec.channel_id in self._channel_topic:
                     topic, type_name = self._channel_topic[rec.channel_id]
                     if topic in wanted and (start_ns is None or rec.log_time >= start_ns):
-                        msgs.append(BagMessage(topic, type_name, rec.data, rec.log_time, rec.publish_time, rec.sequence))
+                        msgs.append(
+                            BagMessage(topic, type_name, rec.data, rec.log_time, rec.publish_time, rec.sequence)
+                        )
             msgs.sort(key=lambda mm: mm.log_time_ns)
             yield from msgs

@@ -16,9 +16,9 @@ import sys
 import threading
 import time
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any, NamedTuple, cast
 
 # rclpy may be imported here: importing pnmpc_ros has set up its environment.
 import rclpy
@@ -56,8 +56,14 @@ class NewTopic(NamedTuple):
 class Recorder(Node):
     """Subscribes (serialized) to the topics and hands every message to a :class:`BagWriter`."""
 
-    def __init__(self, writer: BagWriter, topics: Sequence[str] | None = None, *, flush_period_s: float = 1.0,
-                 name: str = topo.RECORDER) -> None:  # fmt: skip
+    def __init__(
+        self,
+        writer: BagWriter,
+        topics: Sequence[str] | None = None,
+        *,
+        flush_period_s: float = 1.0,
+        name: str = topo.RECORDER,
+    ) -> None:
         super().__init__(name)
         self.writer = writer
         self.wanted = list(topics) if topics else None
@@ -97,15 +103,25 @@ class Recorder(Node):
             offered = [qos_to_dict(p.qos_profile) for p in pubs if p.topic_type == type_name]
             qos = qos_from_endpoints([p.qos_profile for p in pubs], depth=READER_DEPTH)
             self.queue.append(NewTopic(topic, type_name, offered))
-            self.create_subscription(msg_type, topic, self._on_message(topic), qos, raw=True)
+            # rclpy calls a two-argument callback with the message info too, but its annotation
+            # of create_subscription knows only the one-argument form.
+            callback = cast("Callable[[bytes], None]", self._on_message(topic))
+            self.create_subscription(msg_type, topic, callback, qos, raw=True)
             self.subscribed[topic] = type_name
 
-    def _on_message(self, topic: str):
+    def _on_message(self, topic: str) -> Callable[[bytes, dict[str, Any]], None]:
         append = self.queue.append
 
         def on_message(data: bytes, info: dict[str, Any]) -> None:
-            append((topic, data, info["received_timestamp"], info["source_timestamp"],
-                    info.get("publication_sequence_number") or 0))  # fmt: skip
+            append(
+                (
+                    topic,
+                    data,
+                    info["received_timestamp"],
+                    info["source_timestamp"],
+                    info.get("publication_sequence_number") or 0,
+                )
+            )
 
         return on_message
 
@@ -150,16 +166,32 @@ class Recorder(Node):
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="pnmpc record", description=(__doc__ or "").splitlines()[0])
     ap.add_argument("bag", metavar="BAG_DIR", help="bag folder to create (must not exist)")
-    ap.add_argument("--topics", nargs="+", default=None, metavar="TOPIC",
-                    help="record only these (default: every topic but /rosout and /parameter_events)")  # fmt: skip
-    ap.add_argument("--duration", type=non_negative_float, default=0.0, help="stop after this many wall seconds (0: Ctrl-C)")
+    ap.add_argument(
+        "--topics",
+        nargs="+",
+        default=None,
+        metavar="TOPIC",
+        help="record only these (default: every topic but /rosout and /parameter_events)",
+    )
+    ap.add_argument(
+        "--duration", type=non_negative_float, default=0.0, help="stop after this many wall seconds (0: Ctrl-C)"
+    )
     ap.add_argument("--compression", choices=sorted(COMPRESSIONS), default="zstd", help="chunk compression")
     ap.add_argument("--chunk-size", type=int, default=1 << 20, help="bytes per chunk (default 1 MiB)")
-    ap.add_argument("--flush-period", type=positive_float, default=1.0,
-                    help="cut and flush a chunk at least this often, in s (default 1): a SIGKILL loses at most this")  # fmt: skip
-    ap.add_argument("--realtime-priority", type=int, default=0, metavar="N",
-                    help="SCHED_FIFO priority 1-99 for the recorder's threads (default 0: the normal scheduler); "
-                         "next to realtime nodes it is otherwise left the time they do not use")  # fmt: skip
+    ap.add_argument(
+        "--flush-period",
+        type=positive_float,
+        default=1.0,
+        help="cut and flush a chunk at least this often, in s (default 1): a SIGKILL loses at most this",
+    )
+    ap.add_argument(
+        "--realtime-priority",
+        type=int,
+        default=0,
+        metavar="N",
+        help="SCHED_FIFO priority 1-99 for the recorder's threads (default 0: the normal scheduler); "
+        "next to realtime nodes it is otherwise left the time they do not use",
+    )
     add_dds_options(ap)
     ap.add_argument("--quiet", action="store_true")
     return ap
@@ -193,8 +225,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.realtime_priority:
         refused = set_fifo_priority(args.realtime_priority)
         if refused:
-            print(f"pnmpc record: warning: --realtime-priority {args.realtime_priority}: SCHED_FIFO refused "
-                  f"({refused}); recording on the normal scheduler", file=sys.stderr)  # fmt: skip
+            print(
+                f"pnmpc record: warning: --realtime-priority {args.realtime_priority}: SCHED_FIFO refused "
+                f"({refused}); recording on the normal scheduler",
+                file=sys.stderr,
+            )
     # Not the events executor: it never delivered to the subscriptions made after add_node
     # (this one subscribes as topics appear).
     executor = SingleThreadedExecutor()

@@ -13,6 +13,7 @@ that opens and holds everything but the chunk it was filling.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
 
@@ -49,20 +50,24 @@ class BagWriter:
         self.compression = compression
         self.chunk_size = chunk_size
         self._pending = 0  # bytes in the chunk being filled
-        self._file = open(self.path / self.file_name, "wb")
-        # The chunks are cut here, not by mcap (its limit is set out of reach): each one is
-        # flushed to the OS as it closes, so a SIGKILL loses only the chunk being filled.
-        self._mcap = Writer(self._file, chunk_size=1 << 62, compression=COMPRESSIONS[compression],
-                            index_types=IndexType.ALL)  # fmt: skip
-        self._mcap.start(profile=PROFILE, library="pnmpc rosbag2-compatible recorder (mcap-python)")
         self.topics: dict[str, TopicInfo] = {}
         self._channels: dict[str, int] = {}
         self._schemas: dict[str, int] = {}
         self._start_ns: int | None = None
         self._end_ns = 0
         self._closed = False
-        self._mcap.add_metadata("rosbag2", {"serialized_metadata": self._metadata_yaml(inner=True)})
-        self.write_metadata()
+        # The file is closed again if the rest of the set-up fails, and is the writer's after it.
+        with ExitStack() as on_failure:
+            self._file = on_failure.enter_context(open(self.path / self.file_name, "wb"))
+            # The chunks are cut here, not by mcap (its limit is set out of reach): each one is
+            # flushed to the OS as it closes, so a SIGKILL loses only the chunk being filled.
+            self._mcap = Writer(
+                self._file, chunk_size=1 << 62, compression=COMPRESSIONS[compression], index_types=IndexType.ALL
+            )
+            self._mcap.start(profile=PROFILE, library="pnmpc rosbag2-compatible recorder (mcap-python)")
+            self._mcap.add_metadata("rosbag2", {"serialized_metadata": self._metadata_yaml(inner=True)})
+            self.write_metadata()
+            on_failure.pop_all()
 
     def add_topic(self, name: str, type_name: str, offered_qos: Sequence[dict[str, Any]] = ()) -> None:
         if name in self.topics:
@@ -70,18 +75,27 @@ class BagWriter:
         type_name = "/".join(split_type(type_name))
         if type_name not in self._schemas:
             self._schemas[type_name] = self._mcap.register_schema(
-                name=type_name, encoding=SCHEMA_ENCODING, data=message_definition(type_name).encode())
+                name=type_name, encoding=SCHEMA_ENCODING, data=message_definition(type_name).encode()
+            )
         info = TopicInfo(name, type_name, list(offered_qos), type_hash(type_name))
         self._channels[name] = self._mcap.register_channel(
-            topic=name, message_encoding=MESSAGE_ENCODING, schema_id=self._schemas[type_name],
-            metadata={"offered_qos_profiles": qos_yaml(info.offered_qos), "topic_type_hash": info.type_hash})
+            topic=name,
+            message_encoding=MESSAGE_ENCODING,
+            schema_id=self._schemas[type_name],
+            metadata={"offered_qos_profiles": qos_yaml(info.offered_qos), "topic_type_hash": info.type_hash},
+        )
         self.topics[name] = info
         self.write_metadata()
 
     def add_message(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int, sequence: int = 0) -> None:
         info = self.topics[topic]
-        self._mcap.add_message(self._channels[topic], log_time=log_time_ns, data=data,
-                               publish_time=publish_time_ns, sequence=sequence & 0xFFFFFFFF)  # fmt: skip
+        self._mcap.add_message(
+            self._channels[topic],
+            log_time=log_time_ns,
+            data=data,
+            publish_time=publish_time_ns,
+            sequence=sequence & 0xFFFFFFFF,
+        )
         info.count += 1
         self._pending += len(data) + 31  # the message record's header
         self._start_ns = log_time_ns if self._start_ns is None else min(self._start_ns, log_time_ns)
@@ -96,8 +110,9 @@ class BagWriter:
         self.write_metadata()
 
     def _metadata_yaml(self, inner: bool = False) -> str:
-        doc = metadata_document(self.file_name, list(self.topics.values()), self._start_ns or 0, self._end_ns,
-                                self.compression)  # fmt: skip
+        doc = metadata_document(
+            self.file_name, list(self.topics.values()), self._start_ns or 0, self._end_ns, self.compression
+        )
         if inner:  # the MCAP "rosbag2" metadata record holds the document without its wrapper
             doc = doc["rosbag2_bagfile_information"]
         return yaml.safe_dump(doc, sort_keys=False, default_flow_style=False)

@@ -36,7 +36,7 @@ class MessageError(SuiteError, ValueError):
 
 def stamp_ns(t: float) -> int:
     """Simulation time in integer nanoseconds: the key the lockstep loop matches on."""
-    return int(round(t * 1e9))
+    return round(t * 1e9)
 
 
 def to_stamp(ns: int) -> Time:
@@ -79,7 +79,7 @@ def parse_command(layout: TaskLayout, msg: JointState) -> np.ndarray:
         raise MessageError(f"{len(msg.name)} actuators, expected {len(expected)}")
     index = {n: i for i, n in enumerate(expected)}
     tau = np.full(len(expected), np.nan)
-    for name, value in zip(msg.name, msg.effort):
+    for name, value in zip(msg.name, msg.effort, strict=True):
         if name not in index:
             raise MessageError(f"unknown actuator {name!r}")
         if not math.isfinite(value):
@@ -161,7 +161,9 @@ def wrench_msg(ns: int, force: np.ndarray) -> WrenchStamped:
 # ---- task-space vectors ----------------------------------------------------------------------------
 
 
-def task_vector_msg(layout: TaskLayout, ns: int, position: np.ndarray | None, velocity: np.ndarray | None) -> JointState:
+def task_vector_msg(
+    layout: TaskLayout, ns: int, position: np.ndarray | None, velocity: np.ndarray | None
+) -> JointState:
     """A stamped pair of task vectors (mu, mudot) named by task coordinate; empty when None."""
     msg = JointState()
     msg.header.stamp = to_stamp(ns)
@@ -206,7 +208,9 @@ def vector_msg(x: np.ndarray, label: str) -> Float64MultiArray:
 # ---- reference ------------------------------------------------------------------------------------
 
 
-def reference_msg(layout: TaskLayout, ns: int, dt_ns: int, mu: np.ndarray, mud: np.ndarray, mudd: np.ndarray) -> JointTrajectory:
+def reference_msg(
+    layout: TaskLayout, ns: int, dt_ns: int, mu: np.ndarray, mud: np.ndarray, mudd: np.ndarray
+) -> JointTrajectory:
     msg = JointTrajectory()
     msg.header.stamp = to_stamp(ns)
     msg.header.frame_id = WORLD_FRAME
@@ -243,7 +247,9 @@ def parse_reference(layout: TaskLayout, msg: JointTrajectory) -> tuple[np.ndarra
 # ---- diagnostics ----------------------------------------------------------------------------------
 
 
-def diagnostics_msg(ns: int, name: str, level: int, message: str, values: Sequence[tuple[str, object]]) -> DiagnosticArray:
+def diagnostics_msg(
+    ns: int, name: str, level: int, message: str, values: Sequence[tuple[str, object]]
+) -> DiagnosticArray:
     msg = DiagnosticArray()
     msg.header.stamp = to_stamp(ns)
     msg.header.frame_id = BASE_FRAME

@@ -17,8 +17,15 @@ DIAG_FLOATS = ("V", "supply_rate", "passivity_margin", "passivity_scale")
 
 def run_topics(arm: str) -> dict[str, topo.Topic]:
     """The topics a run is made of, by the key :func:`run_arrays` expects them under."""
-    return {"js": topo.JOINT_STATES, "odom": topo.BASE_ODOM, "ee": topo.ee_pose_topic(arm), "contact": topo.CONTACT,
-            "cmd": topo.COMMAND, "ref": topo.REFERENCE_TOPIC, "diag": topo.DIAGNOSTICS}  # fmt: skip
+    return {
+        "js": topo.JOINT_STATES,
+        "odom": topo.BASE_ODOM,
+        "ee": topo.ee_pose_topic(arm),
+        "contact": topo.CONTACT,
+        "cmd": topo.COMMAND,
+        "ref": topo.REFERENCE_TOPIC,
+        "diag": topo.DIAGNOSTICS,
+    }
 
 
 def run_arrays(model: RobotModel, msgs: dict[str, list[Any]], arm: str) -> tuple[dict[str, np.ndarray], int]:
@@ -42,10 +49,24 @@ def run_arrays(model: RobotModel, msgs: dict[str, list[Any]], arm: str) -> tuple
     need = ("odom", "ee", "contact", "cmd", "diag")
     full = [ns for ns in stamps if ns in refs and all(ns in rec.get(k, {}) for k in need)]
     pos = lay.ee_position_slice(lay.arm_index(arm))
-    out: dict[str, list[Any]] = {k: [] for k in ("t", "q", "v", "tau", "contact_force", "ee_position",
-                                                 "ee_reference", "ee_velocity_reference", "fallback",
-                                                 "solve_time_s", "step_time_s", "constraint_imposed",
-                                                 *DIAG_FLOATS)}  # fmt: skip
+    out: dict[str, list[Any]] = {
+        k: []
+        for k in (
+            "t",
+            "q",
+            "v",
+            "tau",
+            "contact_force",
+            "ee_position",
+            "ee_reference",
+            "ee_velocity_reference",
+            "fallback",
+            "solve_time_s",
+            "step_time_s",
+            "constraint_imposed",
+            *DIAG_FLOATS,
+        )
+    }
     for ns in full:
         q, v = m.state_from_msgs(lay, rec["js"][ns], rec["odom"][ns])
         mu_r, mud_r = refs[ns]
@@ -69,7 +90,7 @@ def run_arrays(model: RobotModel, msgs: dict[str, list[Any]], arm: str) -> tuple
     arrays = {k: np.asarray(v) for k, v in out.items()}
     ws = model.create_workspace()
     ee_vel = np.zeros((len(full), 3))
-    for i, (q, v) in enumerate(zip(arrays["q"], arrays["v"])):
+    for i, (q, v) in enumerate(zip(arrays["q"], arrays["v"], strict=True)):
         task_kinematics(model, ws, q, v)
         ee_vel[i] = ws.mudot[pos]
     arrays["ee_velocity"] = ee_vel

@@ -14,17 +14,33 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 #: Reliable, keep the last 100: the lockstep loop must not lose a sample, and neither must a node
 #: fed from a bag (a replay can run a burst ahead of a busy reader) or a slow Python tool.
-RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.VOLATILE)  # fmt: skip
+RELIABLE = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=100,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
 #: Realtime mode's sample topics: a stale sample is worth nothing, so none is queued.
-LATEST = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
-                    durability=DurabilityPolicy.VOLATILE)  # fmt: skip
+LATEST = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+)
 #: Latched: a late joiner still gets the robot's description.
-LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)  # fmt: skip
+LATCHED = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
 #: /clock as rclpy's time source expects it.
-CLOCK = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
-                   durability=DurabilityPolicy.VOLATILE)  # fmt: skip
+CLOCK = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+)
 
 
 @dataclass(frozen=True)
@@ -43,8 +59,11 @@ class Topic:
 
     @property
     def qos_name(self) -> str:
-        name = {id(RELIABLE): "reliable, keep last 100", id(LATCHED): "reliable, transient local, keep last 1",
-                id(CLOCK): "best effort, keep last 1"}[id(self.qos)]  # fmt: skip
+        name = {
+            id(RELIABLE): "reliable, keep last 100",
+            id(LATCHED): "reliable, transient local, keep last 1",
+            id(CLOCK): "best effort, keep last 1",
+        }[id(self.qos)]
         if self.qos_for("realtime") is not self.qos:
             name += " (realtime mode: best effort, keep last 1)"
         return name
@@ -60,58 +79,165 @@ RECORDER = "pnmpc_recorder"  # not a suite node: `pnmpc record`, started by `pnm
 
 SAMPLE = "every control sample (500 Hz)"
 
-COMMAND = Topic("/pnmpc/command", "sensor_msgs/msg/JointState", CONTROLLER, SAMPLE, RELIABLE,
-                "actuator command: effort of base_force_x..base_torque_z (base frame) and of every joint", subscribers=(PLANT, PROCESS))
-JOINT_STATES = Topic("/joint_states", "sensor_msgs/msg/JointState", PLANT, SAMPLE, RELIABLE,
-                     "joint encoders: angle, rate, applied torque", subscribers=(PROCESS, KINEMATICS, CONTROLLER))
-BASE_ODOM = Topic("/base/odom", "nav_msgs/msg/Odometry", PLANT, SAMPLE, RELIABLE,
-                  "star tracker and gyros: base pose (world) and twist (base frame)", subscribers=(PROCESS, KINEMATICS, CONTROLLER))
-CONTACT = Topic("/contact/wrench", "geometry_msgs/msg/WrenchStamped", PLANT, SAMPLE, RELIABLE,
-                "force of the payload on the sliding end effector (world)")
-CLOCK_TOPIC = Topic("/clock", "rosgraph_msgs/msg/Clock", PLANT, "every 10th sample (50 Hz), the first and the last",
-                    CLOCK, "simulation time (plant_simulator's clock_every sets the decimation)",
-                    subscribers=(REFERENCE,))  # and every node, through use_sim_time
-MODEL_OUTPUT = Topic("/process_model/output", "sensor_msgs/msg/JointState", PROCESS, SAMPLE, RELIABLE,
-                     "y_m = [mu; mudot] of the nominal model, per task coordinate (position = mu, velocity = mudot), "
-                     "stamped with the sample it predicts and sent a sample ahead; empty at the first sample",
-                     subscribers=(CONTROLLER,))
-BIAS = Topic("/process_model/bias", "sensor_msgs/msg/JointState", PROCESS, SAMPLE, RELIABLE,
-             "d = y - y_m (eq 12), per task coordinate; empty at the first sample (the controller forms the same d "
-             "from /process_model/output)")
-TASK_STATE = Topic("/task/state", "sensor_msgs/msg/JointState", KINEMATICS, SAMPLE, RELIABLE,
-                   "mu (position) and mudot (velocity) per task coordinate")
-JACOBIAN = Topic("/task/jacobian", "std_msgs/msg/Float64MultiArray", KINEMATICS, SAMPLE, RELIABLE,
-                 "J (rows task coordinates, columns nu), row-major, layout filled in")
+COMMAND = Topic(
+    "/pnmpc/command",
+    "sensor_msgs/msg/JointState",
+    CONTROLLER,
+    SAMPLE,
+    RELIABLE,
+    "actuator command: effort of base_force_x..base_torque_z (base frame) and of every joint",
+    subscribers=(PLANT, PROCESS),
+)
+JOINT_STATES = Topic(
+    "/joint_states",
+    "sensor_msgs/msg/JointState",
+    PLANT,
+    SAMPLE,
+    RELIABLE,
+    "joint encoders: angle, rate, applied torque",
+    subscribers=(PROCESS, KINEMATICS, CONTROLLER),
+)
+BASE_ODOM = Topic(
+    "/base/odom",
+    "nav_msgs/msg/Odometry",
+    PLANT,
+    SAMPLE,
+    RELIABLE,
+    "star tracker and gyros: base pose (world) and twist (base frame)",
+    subscribers=(PROCESS, KINEMATICS, CONTROLLER),
+)
+CONTACT = Topic(
+    "/contact/wrench",
+    "geometry_msgs/msg/WrenchStamped",
+    PLANT,
+    SAMPLE,
+    RELIABLE,
+    "force of the payload on the sliding end effector (world)",
+)
+CLOCK_TOPIC = Topic(
+    "/clock",
+    "rosgraph_msgs/msg/Clock",
+    PLANT,
+    "every 10th sample (50 Hz), the first and the last",
+    CLOCK,
+    "simulation time (plant_simulator's clock_every sets the decimation)",
+    subscribers=(REFERENCE,),
+)  # and every node, through use_sim_time
+MODEL_OUTPUT = Topic(
+    "/process_model/output",
+    "sensor_msgs/msg/JointState",
+    PROCESS,
+    SAMPLE,
+    RELIABLE,
+    "y_m = [mu; mudot] of the nominal model, per task coordinate (position = mu, velocity = mudot), "
+    "stamped with the sample it predicts and sent a sample ahead; empty at the first sample",
+    subscribers=(CONTROLLER,),
+)
+BIAS = Topic(
+    "/process_model/bias",
+    "sensor_msgs/msg/JointState",
+    PROCESS,
+    SAMPLE,
+    RELIABLE,
+    "d = y - y_m (eq 12), per task coordinate; empty at the first sample (the controller forms the same d "
+    "from /process_model/output)",
+)
+TASK_STATE = Topic(
+    "/task/state",
+    "sensor_msgs/msg/JointState",
+    KINEMATICS,
+    SAMPLE,
+    RELIABLE,
+    "mu (position) and mudot (velocity) per task coordinate",
+)
+JACOBIAN = Topic(
+    "/task/jacobian",
+    "std_msgs/msg/Float64MultiArray",
+    KINEMATICS,
+    SAMPLE,
+    RELIABLE,
+    "J (rows task coordinates, columns nu), row-major, layout filled in",
+)
 JDOT_V = Topic("/task/jdot_v", "std_msgs/msg/Float64MultiArray", KINEMATICS, SAMPLE, RELIABLE, "Jdot nu")
-REFERENCE_TOPIC = Topic("/reference/trajectory", "trajectory_msgs/msg/JointTrajectory", REFERENCE,
-                        "every 10th sample, a block ahead", RELIABLE,
-                        "mu_r, mudot_r, mudd_r from the stamp on, one point per sample: a block and a horizon, "
-                        "and a spare block (reference_generator's window_every and lookahead)",
-                        subscribers=(CONTROLLER,))
-DIAGNOSTICS = Topic("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", CONTROLLER, SAMPLE, RELIABLE,
-                    "V, supply rate, passivity margin, solver status, iterations, solve time, fallback")
-PLANT_DIAGNOSTICS = Topic("/plant/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", PLANT, "1 Hz (wall)", RELIABLE,
-                          "commands received, rejected (and why), late; steps taken")
+REFERENCE_TOPIC = Topic(
+    "/reference/trajectory",
+    "trajectory_msgs/msg/JointTrajectory",
+    REFERENCE,
+    "every 10th sample, a block ahead",
+    RELIABLE,
+    "mu_r, mudot_r, mudd_r from the stamp on, one point per sample: a block and a horizon, "
+    "and a spare block (reference_generator's window_every and lookahead)",
+    subscribers=(CONTROLLER,),
+)
+DIAGNOSTICS = Topic(
+    "/diagnostics",
+    "diagnostic_msgs/msg/DiagnosticArray",
+    CONTROLLER,
+    SAMPLE,
+    RELIABLE,
+    "V, supply rate, passivity margin, solver status, iterations, solve time, fallback",
+)
+PLANT_DIAGNOSTICS = Topic(
+    "/plant/diagnostics",
+    "diagnostic_msgs/msg/DiagnosticArray",
+    PLANT,
+    "1 Hz (wall)",
+    RELIABLE,
+    "commands received, rejected (and why), late; steps taken",
+)
 #: Published by every suite node (``publisher`` names no single one).
 EVERY_NODE = "every node"
 NODE_STATUS_PERIOD_S = 1.0
-NODE_STATUS = Topic("/pnmpc/node_status", "diagnostic_msgs/msg/DiagnosticArray", EVERY_NODE, "1 Hz (wall), per node",
-                    RELIABLE, "per node: how many messages it has published on each of its topics")
-ROBOT_DESCRIPTION = Topic("/robot_description", "std_msgs/msg/String", KINEMATICS, "once, latched", LATCHED,
-                          "the URDF (the same text Pinocchio and MuJoCo load)")
-MARKERS = Topic("/robot_markers", "visualization_msgs/msg/MarkerArray", KINEMATICS, "25 Hz (sim)", RELIABLE,
-                "the paper's prisms, posed, for rviz2 and Foxglove")
+NODE_STATUS = Topic(
+    "/pnmpc/node_status",
+    "diagnostic_msgs/msg/DiagnosticArray",
+    EVERY_NODE,
+    "1 Hz (wall), per node",
+    RELIABLE,
+    "per node: how many messages it has published on each of its topics",
+)
+ROBOT_DESCRIPTION = Topic(
+    "/robot_description",
+    "std_msgs/msg/String",
+    KINEMATICS,
+    "once, latched",
+    LATCHED,
+    "the URDF (the same text Pinocchio and MuJoCo load)",
+)
+MARKERS = Topic(
+    "/robot_markers",
+    "visualization_msgs/msg/MarkerArray",
+    KINEMATICS,
+    "25 Hz (sim)",
+    RELIABLE,
+    "the paper's prisms, posed, for rviz2 and Foxglove",
+)
 
 
 def ee_pose_topic(arm: str) -> Topic:
-    return Topic(f"/{arm}/ee_pose", "geometry_msgs/msg/PoseStamped", PLANT, SAMPLE, RELIABLE,
-                 f"pose of {arm}_ee (world)")  # fmt: skip
+    return Topic(
+        f"/{arm}/ee_pose", "geometry_msgs/msg/PoseStamped", PLANT, SAMPLE, RELIABLE, f"pose of {arm}_ee (world)"
+    )
 
 
 STATIC_TOPICS: tuple[Topic, ...] = (
-    COMMAND, JOINT_STATES, BASE_ODOM, CONTACT, CLOCK_TOPIC, MODEL_OUTPUT, BIAS, TASK_STATE, JACOBIAN, JDOT_V,
-    REFERENCE_TOPIC, DIAGNOSTICS, PLANT_DIAGNOSTICS, NODE_STATUS, ROBOT_DESCRIPTION, MARKERS,
-)  # fmt: skip
+    COMMAND,
+    JOINT_STATES,
+    BASE_ODOM,
+    CONTACT,
+    CLOCK_TOPIC,
+    MODEL_OUTPUT,
+    BIAS,
+    TASK_STATE,
+    JACOBIAN,
+    JDOT_V,
+    REFERENCE_TOPIC,
+    DIAGNOSTICS,
+    PLANT_DIAGNOSTICS,
+    NODE_STATUS,
+    ROBOT_DESCRIPTION,
+    MARKERS,
+)
 
 
 def all_topics(arm_names: tuple[str, ...] = ("left", "right")) -> tuple[Topic, ...]:
@@ -121,5 +247,10 @@ def all_topics(arm_names: tuple[str, ...] = ("left", "right")) -> tuple[Topic, .
 WORLD_FRAME = "world"
 BASE_FRAME = "base_link"
 BASE_COMMAND_NAMES: tuple[str, ...] = (
-    "base_force_x", "base_force_y", "base_force_z", "base_torque_x", "base_torque_y", "base_torque_z",
-)  # fmt: skip
+    "base_force_x",
+    "base_force_y",
+    "base_force_z",
+    "base_torque_x",
+    "base_torque_y",
+    "base_torque_z",
+)
