@@ -87,6 +87,7 @@ def test_simulate_reports_a_bad_config_by_file_and_key(tmp_path) -> None:
 METRIC_KEYS = {
     "controller", "rms_position_error_m", "max_position_error_m", "settling_time_s", "passivity_violations",
     "fallback_samples", "solve_time_ms", "peak_joint_torque_nm", "peak_base_force_n", "peak_base_torque_nm",
+    "peak_joint_rate_rad_s", "peak_contact_force_n", "passivity_imposed_samples", "passivity_binding_samples",
 }  # fmt: skip
 
 
@@ -112,8 +113,12 @@ def test_compare_writes_a_table_json_and_figures_for_every_variant(tmp_path) -> 
     r = _run("compare", "--duration", "0.2", "--out", str(out), "--variants", "pnmpc", "passivity")
     assert r.returncode == 0, r.stderr
     table = (out / "comparison.md").read_text()
-    assert "| pnmpc |" in table and "| passivity |" in table
+    assert "| pnmpc (V + constraint) |" in table and "| passivity (F_s alone, clipped) |" in table
     data = json.loads((out / "comparison.json").read_text())
     assert set(data["metrics"]) == {"pnmpc", "passivity"}
+    # The table is the JSON rendered: nothing in it comes from anywhere else.
+    from pnmpc_ros.cli import comparison_markdown
+
+    assert table == "# pnmpc compare\n\n" + comparison_markdown(data["setup"], data["metrics"])
     assert (out / "comparison.png").stat().st_size > 10_000
     assert (out / "pnmpc" / "trajectory.npz").is_file()

@@ -75,19 +75,66 @@ def _fmt(x: object, scale: float = 1.0, digits: int = 4) -> str:
     return f"{float(x) * scale:.{digits}g}"  # type: ignore[arg-type]
 
 
+#: What each variant of ``pnmpc compare`` is, for its table's first column.
+VARIANT_LABELS = {
+    "pnmpc": "pnmpc (V + constraint)",
+    "pnmpc1": "pnmpc1 (constraint only)",
+    "nmpc": "nmpc (neither)",
+    "passivity": "passivity (F_s alone, clipped)",
+}
+
+COMPARISON_COLUMNS = (
+    "controller",
+    "RMS error (mm, t >= 2 s)",
+    "max error (mm)",
+    "settling to 1 mm (s)",
+    "passivity violations",
+    "passivity binds (samples)",
+    "fallbacks",
+    "solve median / p99 (ms)",
+    "peak joint rate (rad/s)",
+    "peak joint torque / base force / base torque (N m, N, N m)",
+    "peak contact force (N)",
+)
+
+
 def comparison_table(rows: dict[str, dict]) -> str:
-    head = ("| controller | RMS error (mm, t >= 2 s) | max error (mm) | settling to 1 mm (s) | passivity violations "
-            "| fallbacks | solve median / p99 (ms) | peak joint torque (N m) | peak base force (N) | peak base torque (N m) |")  # fmt: skip
-    lines = [head, "|" + "---|" * 10]
+    """The markdown table of ``pnmpc compare`` (and of docs/results.md), from metrics alone.
+
+    "-" where a figure does not apply: the passivity columns of a variant that does not impose
+    the constraint, the solve times of one that solves no QP; "n/a" where metrics lack it.
+    """
+    lines = ["| " + " | ".join(COMPARISON_COLUMNS) + " |", "|" + "---|" * len(COMPARISON_COLUMNS)]
     for name, m in rows.items():
         st = m.get("solve_time_ms")
-        solve = f"{st['median']:.3f} / {st['p99']:.3f}" if st else "-"
-        lines.append(
-            f"| {name} | {_fmt(m['rms_position_error_m'], 1e3)} | {_fmt(m['max_position_error_m'], 1e3)} "
-            f"| {_fmt(m['settling_time_s'])} | {m['passivity_violations']} | {m['fallback_samples']} | {solve} "
-            f"| {_fmt(m['peak_joint_torque_nm'])} | {_fmt(m['peak_base_force_n'])} | {_fmt(m['peak_base_torque_nm'])} |"
-        )
+        solve = f"{st['median']:.3f} / {st['p99']:.3f}" if st and st["max"] > 0 else "-"
+        imposes = m.get("passivity_imposed_samples", 1) > 0
+        viol = str(m["passivity_violations"]) if imposes else "-"
+        binds = m.get("passivity_binding_samples")
+        binds_s = ("n/a" if binds is None else str(binds)) if imposes else "-"
+        settle = "never" if m["settling_time_s"] is None else f"{m['settling_time_s']:.3f}"
+        rate = m.get("peak_joint_rate_rad_s")
+        peaks = f"{m['peak_joint_torque_nm']:.0f} / {m['peak_base_force_n']:.0f} / {m['peak_base_torque_nm']:.0f}"
+        cells = [
+            VARIANT_LABELS.get(name, name),
+            _fmt(m["rms_position_error_m"], 1e3, 3),
+            _fmt(m["max_position_error_m"], 1e3, 3),
+            settle,
+            viol,
+            binds_s,
+            str(m["fallback_samples"]),
+            solve,
+            "n/a" if rate is None else f"{rate:.1f}",
+            peaks,
+            f"{m['peak_contact_force_n']:.0f}",
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+def comparison_markdown(setup: str, rows: dict[str, dict]) -> str:
+    """comparison.md after its title: what comparison.json holds (its setup and metrics), rendered."""
+    return f"{setup}\n\n{comparison_table(rows)}"
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -98,25 +145,31 @@ def cmd_compare(args: argparse.Namespace) -> int:
     runs: dict[str, dict[str, np.ndarray]] = {}
     with ProgressBar("compare") as bar:
         for i, name in enumerate(variants):
+
             def progress(f: float, i: int = i) -> None:
                 bar.update((i + f) / len(variants))
 
-            result = run_scenario(model, plant_settings, ctl, controller=name, duration_s=args.duration,
-                                  on_progress=progress)  # fmt: skip
+            result = run_scenario(
+                model, plant_settings, ctl, controller=name, duration_s=args.duration, on_progress=progress
+            )
             sub = out / name
             sub.mkdir(exist_ok=True)
             rows[name] = write_run(sub, model, result.arrays, result.metrics, f"{name} (pnmpc compare)")
             runs[name] = result.arrays
-    table = comparison_table(rows)
-    setup = (f"Scenario: eq 23, {args.duration:g} s, horizon {ctl.horizon} (blocking {list(ctl.blocking)}), "
-             f"Ts {1e3 * ctl.sample_time_s:g} ms, omega {ctl.gains.omega:g} rad/s, solver {ctl.solver.backend}, "
-             f"payload scale {plant_settings.perturbation.payload_mass:g}, bias correction "
-             f"{'on' if ctl.bias.enabled else 'off'}.")  # fmt: skip
-    (out / "comparison.md").write_text(f"# pnmpc compare\n\n{setup}\n\n{table}")
+    deadline = f"{1e3 * ctl.deadline_s:g} ms" if ctl.deadline_s > 0 else "off"
+    setup = (
+        f"Scenario: eq 23, {args.duration:g} s, horizon {ctl.horizon} (blocking {list(ctl.blocking)}), "
+        f"Ts {1e3 * ctl.sample_time_s:g} ms, omega {ctl.gains.omega:g} rad/s, solver {ctl.solver.backend}, "
+        f"deadline {deadline}, payload scale {plant_settings.perturbation.payload_mass:g}, bias correction "
+        f"{'on' if ctl.bias.enabled else 'off'}."
+    )
+    table = comparison_markdown(setup, rows)
+    (out / "comparison.md").write_text(f"# pnmpc compare\n\n{table}")
     (out / "comparison.json").write_text(json.dumps({"setup": setup, "metrics": rows}, indent=2) + "\n")
-    comparison_figure(runs, out / "comparison.png", title=f"tracking errors of every controller, eq 23, Np = {ctl.horizon}")
-    print(setup)
-    print(table)
+    comparison_figure(
+        runs, out / "comparison.png", title=f"tracking errors of every controller, eq 23, Np = {ctl.horizon}"
+    )
+    print(table, end="")
     print(f"wrote {out}: comparison.md, comparison.json, comparison.png and one folder per controller")
     return 0
 

@@ -31,19 +31,58 @@ def passivity_violations(arrays: dict[str, np.ndarray], rel: float = 1e-9) -> in
     return int(np.sum(bad & imposed))
 
 
+#: Relative tolerance under which the imposed passivity constraint counts as binding (active).
+BINDING_REL = 1e-6
+
+
+def passivity_binding(arrays: dict[str, np.ndarray], rel: float = BINDING_REL) -> np.ndarray | None:
+    """Per sample: the passivity constraint is imposed and active on the applied input.
+
+    Active means its margin (-rho z^T z - nu_p w^T w) - w^T z is zero to within ``rel`` of the
+    size of its terms, ``|passivity_margin| <= rel * passivity_scale``, with a non-zero scale
+    (at z = 0 both are zero and there is no constraint). The margin of the applied input is what
+    the arrays carry, of the offline loop and of a recording alike; the solver's active set is
+    not. The two agree: with DAQP (exact, active set) the margin of a sample whose constraint row
+    has a non-zero dual is below 1e-11 of the scale, and that of every other imposed sample above
+    1e-4 of it (the paper's scenario, PNMPC and PNMPC1, velocity weights 1 and 10), so the count
+    does not depend on where in between ``rel`` lies. A clipped or fallback input (F_s: margin
+    z^T K_d z > 0) is not binding. None if the arrays lack a key or a value on an imposed sample.
+    """
+    keys = ("passivity_margin", "passivity_scale", "constraint_imposed")
+    if any(k not in arrays for k in keys):
+        return None
+    margin = np.asarray(arrays["passivity_margin"], dtype=float)
+    scale = np.asarray(arrays["passivity_scale"], dtype=float)
+    imposed = np.asarray(arrays["constraint_imposed"], dtype=bool)
+    if not (np.all(np.isfinite(margin[imposed])) and np.all(np.isfinite(scale[imposed]))):
+        return None
+    return imposed & (scale > 0) & (np.abs(margin) <= rel * scale)
+
+
 def _stats_ms(x: np.ndarray) -> dict[str, float]:
     x = np.asarray(x) * 1e3
     return {"median": float(np.median(x)), "p99": float(np.percentile(x, 99)), "max": float(x.max())}
 
 
 def scenario_metrics(arrays: dict[str, np.ndarray], *, controller: str) -> dict[str, Any]:
+    """metrics.json. Errors are of the tracked end effector's position; peaks are over the run.
+
+    - ``peak_joint_rate_rad_s``: max |v[:, 6:]|, the fastest arm joint at any sample.
+    - ``peak_contact_force_n``: max |f| of the contact force on the payload face.
+    - ``passivity_imposed_samples``: samples on which the controller imposes eq 13.
+    - ``passivity_violations``: imposed samples with margin < -1e-9 of the scale.
+    - ``passivity_binding_samples``: imposed samples on which it is active (:func:`passivity_binding`).
+
+    A metric whose arrays a source does not carry is left out (a recording has no per-sample
+    solver state beyond its diagnostics).
+    """
     t = arrays["t"]
     err = np.linalg.norm(arrays["ee_position"] - arrays["ee_reference"], axis=1)
     steady = t >= STEADY_FROM_S - 1e-9
     m: dict[str, Any] = {
         "controller": controller,
         "duration_s": float(t[-1]),
-        "samples": int(len(t)),
+        "samples": len(t),
         "rms_position_error_m": float(np.sqrt(np.mean(err[steady] ** 2))) if steady.any() else None,
         "max_position_error_m": float(err[steady].max()) if steady.any() else None,
         "initial_position_error_m": float(err[0]),
@@ -56,6 +95,14 @@ def scenario_metrics(arrays: dict[str, np.ndarray], *, controller: str) -> dict[
         "peak_base_torque_nm": float(np.abs(arrays["tau"][:, 3:6]).max()),
         "peak_contact_force_n": float(np.linalg.norm(arrays["contact_force"], axis=1).max()),
     }
+    # Joint rates: the generalised velocity past the base's six.
+    if "v" in arrays:
+        m["peak_joint_rate_rad_s"] = float(np.abs(arrays["v"][:, 6:]).max())
+    if "constraint_imposed" in arrays:
+        m["passivity_imposed_samples"] = int(np.sum(arrays["constraint_imposed"]))
+    binding = passivity_binding(arrays)
+    if binding is not None:
+        m["passivity_binding_samples"] = int(binding.sum())
     if "solve_time_s" in arrays:
         m["solve_time_ms"] = _stats_ms(arrays["solve_time_s"])
         m["step_time_ms"] = _stats_ms(arrays["step_time_s"])
