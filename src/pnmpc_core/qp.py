@@ -2,10 +2,11 @@
 
     minimise 1/2 x^T H x + g^T x   subject to   l <= A x <= u.
 
-Two backends behind one interface. OSQP (the default) is set up once with a fixed sparsity
-pattern (``H_mask``, ``A_mask``); each sample only its values, bounds and warm start change.
-DAQP, a dual active-set solver, solves the same dense QP exactly; it is the accuracy
-reference of the benchmark and may be selected instead.
+Two backends behind one interface. DAQP (the default: ``SolverSettings.backend`` and
+``config/controller.yaml``), a dual active-set solver, solves the dense QP exactly and is the
+faster of the two here (docs/performance.md). OSQP may be selected instead: it is set up once
+with a fixed sparsity pattern (``H_mask``, ``A_mask``); each sample only its values, bounds and
+warm start change.
 """
 
 from __future__ import annotations

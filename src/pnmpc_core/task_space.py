@@ -13,7 +13,7 @@ and, for tau = J^T F + N^T tau_0,
     Lambda mudd + Gamma mudot + eta_N = F,     Lambdadot - 2 Gamma skew-symmetric.
 
 The null-space torque is tau_0 = -k_N M nu: since N^T M Jbar = 0 it damps only the
-self-motion (a diagonal D_N destabilises the arms, ../shared/calibration.md).
+self-motion (measured on the prototype: a diagonal damping D_N destabilised the arms).
 """
 
 from __future__ import annotations
