@@ -1,49 +1,35 @@
 """rosbag2 MCAP bags: recorded from the running suite over real DDS, read back with the mcap
 library and with rosbags (a second, independent implementation), replayed and re-recorded,
-and replayed into a fresh controller. Every test has a ROS_DOMAIN_ID of its own."""
+and replayed into a fresh controller. Every DDS test has a ROS_DOMAIN_ID of its own."""
 
 from __future__ import annotations
 
 import json
-import os
 import shutil
 import signal
-import subprocess
 import sys
-import time
 from collections import defaultdict
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
-from conftest import ros_env, wait_line
 from mcap.reader import make_reader
 
 import pnmpc_ros  # noqa: F401  (the ROS environment, before rclpy)
+from conftest import HELPERS, Proc, Procs, bag_counts, domain, ros_env, wait_until
+from pnmpc_core.description import default_config_dir
 from pnmpc_ros.bag import BagError, BagReader, BagWriter
 from pnmpc_ros.wiring import topology as topo
 
 PNMPC = shutil.which("pnmpc") or str(Path(sys.executable).with_name("pnmpc"))
-HELPERS = Path(__file__).parent / "helpers"
-DOMAIN = 160 + os.getpid() % 30  # and up to DOMAIN + 4: ROS domains end at 232
+#: The inputs of the controller, as a lockstep run recorded them.
+CONTROLLER_INPUTS = (topo.JOINT_STATES.name, topo.BASE_ODOM.name, topo.MODEL_OUTPUT.name, topo.REFERENCE_TOPIC.name)
 
 
-_env = ros_env
-
-
-def _pnmpc(domain: int, *args: str) -> subprocess.Popen[str]:
-    return subprocess.Popen([PNMPC, *args], env=_env(domain), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, stdin=subprocess.DEVNULL)  # fmt: skip
-
-
-_wait_line = wait_line
-
-
-def _interrupt(proc: subprocess.Popen[str], timeout: float = 30) -> tuple[int, str, str]:
-    proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=timeout)
-    return proc.returncode, out, err
+def _pnmpc(procs: Procs, domain_id: int, *args: str | Path) -> Proc:
+    return procs.start([PNMPC, *args], env=ros_env(domain_id))
 
 
 def _rosbags_decode(bag: Path) -> dict[str, list]:
@@ -65,26 +51,61 @@ def _mcap_messages(bag: Path) -> list[tuple[str, str, int, int, bytes]]:
     """(topic, type, log time, publish time, bytes) in file order, read with the mcap library."""
     (path,) = bag.glob("*.mcap")
     with open(path, "rb") as f:
-        return [(ch.topic, sch.name, m.log_time, m.publish_time, m.data)
-                for sch, ch, m in make_reader(f).iter_messages(log_time_order=False)]  # fmt: skip
+        return [
+            (ch.topic, sch.name, m.log_time, m.publish_time, m.data)
+            for sch, ch, m in make_reader(f).iter_messages(log_time_order=False)
+        ]
+
+
+def _commands(bag: Path) -> dict[int, np.ndarray]:
+    """The efforts of each /pnmpc/command stamp (the first message of a stamp), read with BagReader:
+    a bag still being written reads too, up to its last flushed chunk (none yet: empty)."""
+    from rclpy.serialization import deserialize_message
+    from sensor_msgs.msg import JointState
+
+    cmds: dict[int, np.ndarray] = {}
+    try:
+        for m in BagReader(bag).messages([topo.COMMAND.name]):
+            msg = deserialize_message(m.data, JointState)
+            cmds.setdefault(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec, np.array(msg.effort))
+    except BagError:
+        return {}
+    return cmds
 
 
 @pytest.fixture(scope="module")
-def recorded_run(tmp_path_factory):
+def recorded_run(tmp_path_factory: pytest.TempPathFactory) -> Iterator[dict]:
     """0.6 s of the paper scenario across the nodes, lockstep, recorded to a bag (and to --out)."""
     tmp = tmp_path_factory.mktemp("bags")
     bag, out = tmp / "run", tmp / "out"
-    p = _pnmpc(DOMAIN, "start", "--duration", "0.6", "--domain-id", str(DOMAIN), "--localhost-only", "--quiet",
-               "--record", str(bag), "--out", str(out))  # fmt: skip
-    stdout, stderr = p.communicate(timeout=180)
-    assert p.returncode == 0, stderr
-    return {"bag": bag, "out": out, "stdout": stdout, "tmp": tmp}
+    d = domain(11)
+    with Procs() as procs:
+        p = _pnmpc(
+            procs,
+            d,
+            "start",
+            "--duration",
+            "0.6",
+            "--domain-id",
+            str(d),
+            "--localhost-only",
+            "--quiet",
+            "--record",
+            bag,
+            "--out",
+            out,
+        )
+        assert p.wait(timeout=180) == 0, p.stderr
+        yield {"bag": bag, "out": out, "stdout": p.stdout, "tmp": tmp}
 
 
+@pytest.mark.dds
 def test_recorded_bag_is_what_ros2_bag_record_writes(recorded_run) -> None:
     bag = recorded_run["bag"]
     info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    assert info["version"] == 9 and info["storage_identifier"] == "mcap" and info["ros_distro"] == "jazzy"
+    assert info["version"] == 9
+    assert info["storage_identifier"] == "mcap"
+    assert info["ros_distro"] == "jazzy"
     assert info["relative_file_paths"] == [f"{bag.name}_0.mcap"]
     topics = {t["topic_metadata"]["name"]: t for t in info["topics_with_message_count"]}
     for name in (topo.JOINT_STATES.name, topo.COMMAND.name, topo.REFERENCE_TOPIC.name, topo.ROBOT_DESCRIPTION.name):
@@ -92,8 +113,10 @@ def test_recorded_bag_is_what_ros2_bag_record_writes(recorded_run) -> None:
         assert meta["serialization_format"] == "cdr"
         assert meta["type_description_hash"].startswith("RIHS01_")
         qos = meta["offered_qos_profiles"]
-        assert isinstance(qos, list) and qos[0]["reliability"] == "reliable"
-    assert topics[topo.ROBOT_DESCRIPTION.name]["topic_metadata"]["offered_qos_profiles"][0]["durability"] == "transient_local"
+        assert isinstance(qos, list)
+        assert qos[0]["reliability"] == "reliable"
+    latched = topics[topo.ROBOT_DESCRIPTION.name]["topic_metadata"]["offered_qos_profiles"][0]
+    assert latched["durability"] == "transient_local"
     assert info["message_count"] == sum(t["message_count"] for t in topics.values())
     with open(bag / info["relative_file_paths"][0], "rb") as f:
         reader = make_reader(f)
@@ -105,13 +128,16 @@ def test_recorded_bag_is_what_ros2_bag_record_writes(recorded_run) -> None:
             assert ch.message_encoding == "cdr"
             assert set(ch.metadata) == {"offered_qos_profiles", "topic_type_hash"}
             schema = summary.schemas[ch.schema_id]
-            assert schema.encoding == "ros2msg" and schema.name == topics[ch.topic]["topic_metadata"]["type"]
+            assert schema.encoding == "ros2msg"
+            assert schema.name == topics[ch.topic]["topic_metadata"]["type"]
         js = next(s for s in summary.schemas.values() if s.name == "sensor_msgs/msg/JointState")
-        assert "\nMSG: std_msgs/Header\n" in js.data.decode() and "\nMSG: builtin_interfaces/Time\n" in js.data.decode()
+        assert "\nMSG: std_msgs/Header\n" in js.data.decode()
+        assert "\nMSG: builtin_interfaces/Time\n" in js.data.decode()
         counts = {summary.channels[c].topic: n for c, n in summary.statistics.channel_message_counts.items()}
     assert counts == {name: t["message_count"] for name, t in topics.items()}
 
 
+@pytest.mark.dds
 def test_every_message_decodes_with_rosbags_and_counts_match_what_the_nodes_published(recorded_run) -> None:
     bag = recorded_run["bag"]
     decoded = _rosbags_decode(bag)
@@ -123,8 +149,11 @@ def test_every_message_decodes_with_rosbags_and_counts_match_what_the_nodes_publ
     publish_times: dict[str, list[int]] = defaultdict(list)
     for topic, _type, _log, pub, _data in raw:
         publish_times[topic].append(pub)
-    reports = [(pub, msg) for (topic, _ty, _l, pub, _d), msg in
-               zip(raw, _decoded_in_file_order(bag, raw)) if topic == topo.NODE_STATUS.name]  # fmt: skip
+    reports = [
+        (pub, msg)
+        for (topic, _ty, _l, pub, _d), msg in zip(raw, _decoded_in_file_order(raw), strict=True)
+        if topic == topo.NODE_STATUS.name
+    ]
     last: dict[str, tuple[int, dict[str, int]]] = {}
     for pub, msg in reports:
         st = msg.status[0]
@@ -141,32 +170,41 @@ def test_every_message_decodes_with_rosbags_and_counts_match_what_the_nodes_publ
     assert checked > 1000
 
 
-def _decoded_in_file_order(bag: Path, raw: list) -> list:
+def _decoded_in_file_order(raw: list) -> list:
     from rclpy.serialization import deserialize_message
 
     from pnmpc_ros.bag.types import message_class
 
-    return [deserialize_message(d, message_class(ty)) if t == topo.NODE_STATUS.name else None
-            for t, ty, _l, _p, d in raw]  # fmt: skip
+    return [
+        deserialize_message(d, message_class(ty)) if t == topo.NODE_STATUS.name else None for t, ty, _l, _p, d in raw
+    ]
 
 
-def test_bag_info_lists_every_topic_with_its_count(recorded_run) -> None:
-    r = subprocess.run([PNMPC, "bag", "info", str(recorded_run["bag"]), "--json"], capture_output=True, text=True)
+@pytest.mark.dds
+def test_bag_info_lists_every_topic_with_its_count_and_duration(recorded_run, procs: Procs) -> None:
+    r = procs.run([PNMPC, "bag", "info", recorded_run["bag"], "--json"], timeout=60)
     assert r.returncode == 0, r.stderr
     info = json.loads(r.stdout)
-    counts = defaultdict(int)
-    for topic, *_ in _mcap_messages(recorded_run["bag"]):
+    counts: dict[str, int] = defaultdict(int)
+    log_times = []
+    for topic, _ty, log_time, *_ in _mcap_messages(recorded_run["bag"]):
         counts[topic] += 1
+        log_times.append(log_time)
     assert info["complete"] is True
     assert {n: t["count"] for n, t in info["topics"].items()} == counts
-    assert 0.5 < info["duration_s"] < 60
-    text = subprocess.run([PNMPC, "bag", "info", str(recorded_run["bag"])], capture_output=True, text=True).stdout
-    assert "sensor_msgs/msg/JointState" in text and "Complete:     yes" in text
+    # from the first message received to the last
+    assert (info["start_ns"], info["end_ns"]) == (min(log_times), max(log_times))
+    assert info["duration_s"] == pytest.approx((max(log_times) - min(log_times)) * 1e-9, abs=1e-9)
+    assert info["duration_s"] > 0
+    text = procs.run([PNMPC, "bag", "info", recorded_run["bag"]], timeout=60).stdout
+    assert "sensor_msgs/msg/JointState" in text
+    assert "Complete:     yes" in text
 
 
-def test_plot_from_the_bag_gives_the_same_run_as_the_start_script(recorded_run, tmp_path) -> None:
+@pytest.mark.dds
+def test_plot_from_the_bag_gives_the_same_run_as_the_start_script(recorded_run, procs: Procs, tmp_path) -> None:
     out = tmp_path / "plot"
-    r = subprocess.run([PNMPC, "plot", str(recorded_run["bag"]), "--out", str(out)], capture_output=True, text=True)
+    r = procs.run([PNMPC, "plot", recorded_run["bag"], "--out", out], timeout=120)
     assert r.returncode == 0, r.stderr
     for name in ("tracking.png", "passivity.png", "metrics.json", "trajectory.npz"):
         assert (out / name).is_file(), name
@@ -180,29 +218,24 @@ def test_plot_from_the_bag_gives_the_same_run_as_the_start_script(recorded_run, 
     np.testing.assert_array_equal(a["tau"][ia], b["tau"][ib])
 
 
-def test_replaying_and_re_recording_gives_the_same_bytes(recorded_run, tmp_path) -> None:
-    domain = DOMAIN + 1
+@pytest.mark.dds
+def test_replaying_and_re_recording_gives_the_same_bytes(recorded_run, procs: Procs, tmp_path) -> None:
+    d = domain(12)
     src = recorded_run["bag"]
-    topics = sorted(BagReader(src).summary.topics)
+    in_src = {t: info.count for t, info in BagReader(src).summary.topics.items()}
     again = tmp_path / "again"
-    rec = _pnmpc(domain, "record", str(again), "--topics", *topics)
-    player = None
-    try:
-        # The recorder subscribes once it sees a publisher; the player waits for the graph to
-        # be quiet and every subscriber in it matched before it plays.
-        _wait_line(rec, "waiting for publishers", 60)
-        player = _pnmpc(domain, "replay", str(src), "--rate", "2")
-        _wait_line(rec, "recording", 60)
-        out, err = player.communicate(timeout=120)
-        assert player.returncode == 0, err
-        assert "published" in out
-        time.sleep(0.5)
-        code, _, err = _interrupt(rec)
-        assert code == 0, err
-    finally:
-        for p in (rec, player):
-            if p is not None and p.poll() is None:
-                p.kill()
+    rec = _pnmpc(procs, d, "record", again, "--topics", *sorted(in_src))
+    # The recorder subscribes once it sees a publisher; the player waits for the graph to
+    # be quiet and every subscriber in it matched before it plays.
+    rec.wait_line("waiting for publishers", 60)
+    player = _pnmpc(procs, d, "replay", src, "--rate", "2")
+    rec.wait_line("recording", 60)
+    assert player.wait(timeout=120) == 0, player.stderr
+    assert "published" in player.stdout
+    # The player has left, its reliable messages acknowledged: once the recorder has flushed as
+    # many as the source holds (its metadata.yaml counts them), Ctrl-C loses nothing.
+    wait_until(lambda: bag_counts(again) == in_src, timeout=60)
+    assert rec.interrupt() == 0, rec.stderr
     first = defaultdict(list)
     for topic, ty, _l, _p, data in _mcap_messages(src):
         first[(topic, ty)].append(data)
@@ -215,81 +248,78 @@ def test_replaying_and_re_recording_gives_the_same_bytes(recorded_run, tmp_path)
         assert first[key] == second[key], key
 
 
-def test_replaying_sensors_into_a_fresh_controller_reproduces_its_commands(recorded_run, tmp_path) -> None:
-    from rclpy.serialization import deserialize_message
-    from sensor_msgs.msg import JointState
-
-    from pnmpc_core.description import default_config_dir
-
-    domain = DOMAIN + 2
-    ctl = subprocess.Popen([sys.executable, "-m", "pnmpc_ros.node", topo.CONTROLLER, "--ros-args", "--params-file",
-                            str(default_config_dir() / "suite.yaml"), "-p", f"{topo.CONTROLLER}:mode:=lockstep"],
-                           env=_env(domain), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+@pytest.mark.dds
+def test_replaying_sensors_into_a_fresh_controller_reproduces_its_commands(
+    recorded_run, procs: Procs, tmp_path
+) -> None:
+    d = domain(13)
+    procs.start(
+        [
+            sys.executable,
+            "-m",
+            "pnmpc_ros.node",
+            topo.CONTROLLER,
+            "--ros-args",
+            "--params-file",
+            default_config_dir() / "suite.yaml",
+            "-p",
+            f"{topo.CONTROLLER}:mode:=lockstep",
+        ],
+        env=ros_env(d),
+    )
     answers = tmp_path / "answers"
-    rec = _pnmpc(domain, "record", str(answers), "--topics", topo.COMMAND.name)
-    try:
-        _wait_line(rec, "recording", 60)
-        inputs = [topo.JOINT_STATES.name, topo.BASE_ODOM.name, topo.MODEL_OUTPUT.name, topo.REFERENCE_TOPIC.name]
-        player = _pnmpc(domain, "replay", str(recorded_run["bag"]), "--topics", *inputs)
-        out, err = player.communicate(timeout=120)
-        assert player.returncode == 0, err
-        time.sleep(1.0)
-        code, _, err = _interrupt(rec)
-        assert code == 0, err
-    finally:
-        for p in (ctl, rec):
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-                try:
-                    p.wait(timeout=10)
-                except subprocess.TimeoutExpired:
-                    p.kill()
-
-    def commands(bag: Path) -> dict[int, np.ndarray]:
-        cmds: dict[int, np.ndarray] = {}
-        for topic, _ty, _l, _p, data in _mcap_messages(bag):
-            if topic == topo.COMMAND.name:
-                msg = deserialize_message(data, JointState)
-                cmds.setdefault(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec, np.array(msg.effort))
-        return cmds
-
-    recorded, replayed = commands(recorded_run["bag"]), commands(answers)
+    rec = _pnmpc(procs, d, "record", answers, "--topics", topo.COMMAND.name)
+    rec.wait_line("recording", 60)
+    player = procs.run(
+        [PNMPC, "replay", recorded_run["bag"], "--topics", *CONTROLLER_INPUTS], env=ros_env(d), timeout=120
+    )
+    assert player.returncode == 0, player.stderr
+    recorded = _commands(recorded_run["bag"])
+    # The controller answers each sample as its inputs arrive: once the recorder has flushed an
+    # answer for every recorded stamp, Ctrl-C loses nothing.
+    wait_until(lambda: _commands(answers).keys() >= recorded.keys(), timeout=60)
+    assert rec.interrupt() == 0, rec.stderr
+    replayed = _commands(answers)
     assert len(recorded) >= 290
     assert sorted(replayed) == sorted(recorded)
     worst = max(float(np.max(np.abs(replayed[k] - recorded[k]))) for k in recorded)
     assert worst <= 1e-9, worst
 
 
-def test_a_recorder_killed_with_sigkill_leaves_a_bag_that_reads(tmp_path) -> None:
-    domain = DOMAIN + 3
+@pytest.mark.dds
+def test_a_recorder_killed_with_sigkill_leaves_a_bag_that_reads_up_to_its_last_flush(procs: Procs, tmp_path) -> None:
+    d = domain(14)
     bag = tmp_path / "killed"
-    pub = subprocess.Popen([sys.executable, str(HELPERS / "counter_pub.py"), "500", "30"], env=_env(domain),
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
-    rec = _pnmpc(domain, "record", str(bag), "--topics", "/counter", "--flush-period", "0.25")
-    try:
-        _wait_line(rec, "recording", 60)
-        time.sleep(3.0)
-        rec.send_signal(signal.SIGKILL)
-        t_kill = time.time_ns()
-        rec.wait(timeout=10)
-    finally:
-        pub.kill()
-        if rec.poll() is None:
-            rec.kill()
+    # position[0] of the k-th message is k, at 500 Hz, for longer than the test lasts
+    procs.start([sys.executable, HELPERS / "counter_pub.py", "500", "600"], env=ros_env(d))
+    rec = _pnmpc(procs, d, "record", bag, "--topics", "/counter", "--flush-period", "0.25")
+    rec.wait_line("recording", 60)
+    # Killed mid-stream, some chunks in: once metadata.yaml (rewritten at each flush) counts 1000.
+    assert wait_until(lambda: bag_counts(bag).get("/counter", 0) >= 1000, timeout=120), bag_counts(bag)
+    flushed = bag_counts(bag)["/counter"]
+    rec.send_signal(signal.SIGKILL)
+    rec.wait(timeout=10)
     reader = BagReader(bag)
     s = reader.summary
     assert not s.complete
     msgs = list(reader.messages())
     index = [int(_joint_position(m.data)) for m in msgs]
-    assert len(index) >= 500  # 3 s at 500 Hz, less what the last (unflushed) chunk held
+    assert len(index) >= 500
     assert index == list(range(index[0], index[0] + len(index)))  # nothing missing in between
-    # At most the chunk being filled is lost: the flush period is 0.25 s.
-    assert (t_kill - msgs[-1].log_time_ns) * 1e-9 < 0.25 + 0.5
-    # metadata.yaml was kept current: it counts what the file holds, up to the last flush.
+    # At most the chunk being filled is lost: everything flushed before the kill is in the file.
+    assert len(msgs) >= flushed
+    # metadata.yaml was kept current: it counts what the file holds, up to the last flush, and
+    # its times are those of the messages it counts.
     meta = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
-    assert 0 < meta["message_count"] <= len(msgs)
-    r = subprocess.run([PNMPC, "bag", "info", str(bag)], capture_output=True, text=True)
-    assert r.returncode == 0 and "did not finish" in r.stdout, r.stderr
+    n = meta["message_count"]
+    assert flushed <= n <= len(msgs)
+    assert [t["message_count"] for t in meta["topics_with_message_count"]] == [n]
+    assert meta["starting_time"]["nanoseconds_since_epoch"] == msgs[0].log_time_ns
+    end = meta["starting_time"]["nanoseconds_since_epoch"] + meta["duration"]["nanoseconds"]
+    assert end == max(m.log_time_ns for m in msgs[:n])
+    r = procs.run([PNMPC, "bag", "info", bag], timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert "did not finish" in r.stdout, r.stdout
 
 
 def _joint_position(data: bytes) -> float:
@@ -303,44 +333,59 @@ def _joint_position(data: bytes) -> float:
 
 
 def _small_bag(path: Path) -> Path:
-    w = BagWriter(path)
-    w.add_topic("/chatter", "std_msgs/msg/String")
     from rclpy.serialization import serialize_message
     from std_msgs.msg import String
 
+    w = BagWriter(path)
+    w.add_topic("/chatter", "std_msgs/msg/String")
     for k in range(50):
         w.add_message("/chatter", serialize_message(String(data=f"hello {k}")), 10**9 + k * 10**7, 10**9 + k * 10**7)
     w.close()
     return path
 
 
-def _run(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([PNMPC, *args], capture_output=True, text=True, env=_env(DOMAIN + 4), timeout=60)
+def _run_all(procs: Procs, *commands: tuple[str | Path, ...]) -> list[Proc]:
+    """``pnmpc`` with each argument list, all at once (each one spends a second importing), finished."""
+    env = ros_env(domain(15))
+    started = [procs.start([PNMPC, *args], env=env) for args in commands]
+    for p in started:
+        p.wait(timeout=120)
+    return started
 
 
-def test_record_refuses_to_overwrite_a_bag_or_to_write_where_it_cannot(tmp_path) -> None:
+@pytest.mark.dds
+def test_record_refuses_to_overwrite_a_bag_or_to_write_where_it_cannot(procs: Procs, tmp_path) -> None:
     existing = _small_bag(tmp_path / "bag")
     before = {p.name: p.read_bytes() for p in existing.iterdir()}
-    r = _run("record", str(existing))
-    assert r.returncode == 2 and "already exists" in r.stderr
-    assert {p.name: p.read_bytes() for p in existing.iterdir()} == before
-    r = _run("record", str(tmp_path / "missing" / "bag"))
-    assert r.returncode == 2 and "does not exist" in r.stderr
     afile = tmp_path / "afile"
     afile.write_text("")
-    r = _run("record", str(afile / "bag"))
-    assert r.returncode == 2 and "not a folder" in r.stderr, r.stderr
-    r = _run("record", "/proc/pnmpc-test-bag")  # nobody, root included, can make a folder there
-    assert r.returncode == 2 and "cannot create" in r.stderr, r.stderr
-    r = _run("start", "--record", str(existing))
-    assert r.returncode == 2 and "already exists" in r.stderr
+    over, missing, in_file, in_proc, start = _run_all(
+        procs,
+        ("record", existing),
+        ("record", tmp_path / "missing" / "bag"),
+        ("record", afile / "bag"),
+        ("record", "/proc/pnmpc-test-bag"),  # nobody, root included, can make a folder there
+        ("start", "--record", existing),
+    )
+    assert over.returncode == 2
+    assert "already exists" in over.stderr
+    assert {p.name: p.read_bytes() for p in existing.iterdir()} == before
+    assert missing.returncode == 2
+    assert "does not exist" in missing.stderr
+    assert in_file.returncode == 2, in_file.stderr
+    assert "not a folder" in in_file.stderr, in_file.stderr
+    assert in_proc.returncode == 2, in_proc.stderr
+    assert "cannot create" in in_proc.stderr, in_proc.stderr
+    assert start.returncode == 2
+    assert "already exists" in start.stderr
 
 
-def test_replay_and_info_reject_broken_bags_with_a_clear_error(tmp_path) -> None:
+def _broken_bags(tmp_path: Path) -> dict[str, Path]:
+    """A good bag ("good") and bags broken in every way a reader must name: missing, no metadata,
+    a corrupt or non-MCAP file, an unknown version, sqlite storage, an MCAP file of another profile."""
     good = _small_bag(tmp_path / "good")
     (mcap_file,) = good.glob("*.mcap")
-    data = mcap_file.read_bytes()
-    cases = {}
+    cases = {"good": good}
     cases["missing"] = tmp_path / "nothing"
     notbag = tmp_path / "notbag"
     notbag.mkdir()
@@ -376,25 +421,60 @@ def test_replay_and_info_reject_broken_bags_with_a_clear_error(tmp_path) -> None
     meta["rosbag2_bagfile_information"].update(storage_identifier="mcap", relative_file_paths=["other_0.mcap"])
     (other / "metadata.yaml").write_text(yaml.safe_dump(meta))
     cases["not ros2 profile"] = other
-    for name, path in cases.items():
-        for cmd in (("bag", "info", str(path)), ("replay", str(path), "--wait", "0")):
-            r = _run(*cmd)
-            assert r.returncode == 2, (name, cmd, r.stdout, r.stderr)
-            assert "Traceback" not in r.stderr, (name, cmd, r.stderr)
-            assert str(path) in r.stderr, (name, cmd, r.stderr)
+    return cases
+
+
+def _assert_clear_error(r: Proc, path: Path, what: object) -> None:
+    assert r.returncode == 2, (what, r.stdout, r.stderr)
+    assert "Traceback" not in r.stderr, (what, r.stderr)
+    assert str(path) in r.stderr, (what, r.stderr)
+
+
+def test_bag_info_and_plot_reject_broken_bags_with_a_clear_error(procs: Procs, tmp_path) -> None:
+    cases = _broken_bags(tmp_path)
+    good = cases.pop("good")
     # A file cut short (a crash, a partial copy) is read up to its last whole record.
+    (mcap_file,) = good.glob("*.mcap")
     cut = shutil.copytree(good, tmp_path / "cut")
+    data = mcap_file.read_bytes()
     (cut / mcap_file.name).write_bytes(data[: len(data) // 2])
-    r = _run("bag", "info", str(cut))
-    assert r.returncode == 0 and "did not finish" in r.stdout, r.stderr
-    # Bad options name themselves.
-    for args, text in ((("--rate", "0"), "--rate"), (("--topics", "/nope"), "/nope"), (("--start", "99"), "--start"),
-                       (("--rate", "fast"), "--rate")):  # fmt: skip
-        r = _run("replay", str(good), *args)
-        assert r.returncode == 2 and text in r.stderr and "Traceback" not in r.stderr, (args, r.stderr)
-    r = _run("plot", str(good), "--out", str(tmp_path / "plot"))
-    assert r.returncode == 2 and "not a recorded run" in r.stderr, r.stderr
+    *broken, cut_info, plot = _run_all(
+        procs,
+        *(("bag", "info", path) for path in cases.values()),
+        ("bag", "info", cut),
+        ("plot", good, "--out", tmp_path / "plot"),
+    )
+    for (name, path), r in zip(cases.items(), broken, strict=True):
+        _assert_clear_error(r, path, name)
+    assert cut_info.returncode == 0, cut_info.stderr
+    assert "did not finish" in cut_info.stdout, cut_info.stdout
+    assert plot.returncode == 2, plot.stderr
+    assert "not a recorded run" in plot.stderr, plot.stderr
     assert not (tmp_path / "plot").exists()
+
+
+@pytest.mark.dds
+def test_replay_rejects_broken_bags_and_bad_options_with_a_clear_error(procs: Procs, tmp_path) -> None:
+    cases = _broken_bags(tmp_path)
+    good = cases.pop("good")
+    # Bad options name themselves.
+    options = (
+        (("--rate", "0"), "--rate"),
+        (("--topics", "/nope"), "/nope"),
+        (("--start", "99"), "--start"),
+        (("--rate", "fast"), "--rate"),
+    )
+    *broken, rate0, nope, late, fast = _run_all(
+        procs,
+        *(("replay", path, "--wait", "0") for path in cases.values()),
+        *(("replay", good, *args) for args, _text in options),
+    )
+    for (name, path), r in zip(cases.items(), broken, strict=True):
+        _assert_clear_error(r, path, name)
+    for (args, text), r in zip(options, (rate0, nope, late, fast), strict=True):
+        assert r.returncode == 2, (args, r.stderr)
+        assert text in r.stderr, (args, r.stderr)
+        assert "Traceback" not in r.stderr, (args, r.stderr)
 
 
 def test_the_bag_writer_refuses_an_unknown_compression(tmp_path) -> None:
@@ -403,7 +483,8 @@ def test_the_bag_writer_refuses_an_unknown_compression(tmp_path) -> None:
     assert not (tmp_path / "b").exists()
 
 
-def test_replay_from_a_start_time_with_its_own_clock(tmp_path) -> None:
+@pytest.mark.dds
+def test_replay_from_a_start_time_with_its_own_clock(procs: Procs, tmp_path) -> None:
     """``--start 0.25`` skips the first quarter second of the bag; ``--clock 100`` publishes the
     bag's time on /clock, from there on, rising. The subscriber runs before the player starts,
     and gets every message."""
@@ -411,26 +492,31 @@ def test_replay_from_a_start_time_with_its_own_clock(tmp_path) -> None:
     from rosgraph_msgs.msg import Clock
     from std_msgs.msg import String
 
-    domain = DOMAIN + 4
+    d = domain(16)
     good = _small_bag(tmp_path / "good")  # 50 messages, 10 ms apart, from t = 1 s
     out = tmp_path / "got.json"
-    probe = subprocess.Popen([sys.executable, str(HELPERS / "sub_probe.py"), str(out),
-                              "/chatter=std_msgs/msg/String=reliable", "/clock=rosgraph_msgs/msg/Clock=best_effort"],
-                             env=_env(domain), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
-    try:
-        _wait_line(probe, "subscribed", 60)
-        r = subprocess.run([PNMPC, "replay", str(good), "--start", "0.25", "--clock", "100"], env=_env(domain),
-                           capture_output=True, text=True, timeout=60)  # fmt: skip
-        assert r.returncode == 0, r.stderr
-        time.sleep(0.3)
-        code, _, err = _interrupt(probe)
-        assert code == 0, err
-    finally:
-        if probe.poll() is None:
-            probe.kill()
+    probe = procs.start(
+        [
+            sys.executable,
+            HELPERS / "sub_probe.py",
+            out,
+            "/chatter=std_msgs/msg/String=reliable",
+            "/clock=rosgraph_msgs/msg/Clock=best_effort",
+        ],
+        env=ros_env(d),
+    )
+    probe.wait_line("subscribed", 60)
+    r = procs.run([PNMPC, "replay", good, "--start", "0.25", "--clock", "100"], env=ros_env(d), timeout=60)
+    assert r.returncode == 0, r.stderr
+    # The player left once the probe had acknowledged every /chatter message; at Ctrl-C the
+    # probe takes what it has not taken yet, then writes.
+    assert probe.interrupt() == 0, probe.stderr
     got = json.loads(out.read_text())
     chatter = [deserialize_message(bytes.fromhex(h), String).data for h in got["/chatter"]]
     assert chatter == [f"hello {k}" for k in range(25, 50)]
-    ns = [(c.sec * 10**9 + c.nanosec) for c in (deserialize_message(bytes.fromhex(h), Clock).clock for h in got["/clock"])]
-    assert len(ns) >= 10 and ns == sorted(ns)
-    assert 10**9 + 250 * 10**6 <= ns[0] and ns[-1] <= 10**9 + 600 * 10**6
+    clocks = (deserialize_message(bytes.fromhex(h), Clock).clock for h in got["/clock"])
+    ns = [c.sec * 10**9 + c.nanosec for c in clocks]
+    assert len(ns) >= 10
+    assert ns == sorted(ns)
+    assert ns[0] >= 10**9 + 250 * 10**6
+    assert ns[-1] <= 10**9 + 600 * 10**6

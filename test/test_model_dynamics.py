@@ -9,8 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 import pytest
-from conftest import random_state, variant, write_yaml
 
+from conftest import random_state, variant, write_yaml
 from plant_sim.plant import ContactSettings, Plant, PlantSettings
 from pnmpc_core import euler
 from pnmpc_core.model import RobotModel, coriolis_matrix, mass_matrix, task_kinematics
@@ -35,8 +35,9 @@ def test_pinocchio_and_mujoco_agree_on_forward_dynamics(tmp_path, robot_yaml, n_
         path = write_yaml(tmp_path / "robot.yaml", variant(robot_yaml, n_arms))
     model = RobotModel.from_yaml(path)
     ws = model.create_workspace()
-    plant = Plant(model.description, PlantSettings(contact=ContactSettings(enabled=False)),
-                  joint_order=model.layout.joint_names)  # fmt: skip
+    plant = Plant(
+        model.description, PlantSettings(contact=ContactSettings(enabled=False)), joint_order=model.layout.joint_names
+    )
     rng = np.random.default_rng(42 + n_arms)
     for _ in range(20):
         q, v = random_state(model, rng)
@@ -91,8 +92,9 @@ def test_task_jacobian_matches_finite_differences_of_forward_kinematics(model: R
         for i in range(lay.n_v):
             dv = np.zeros(lay.n_v)
             dv[i] = 1.0
-            (mp, Rp), (mm, Rm) = _task_pose(model, ws, _along(model, q, dv, EPS)), _task_pose(
-                model, ws, _along(model, q, dv, -EPS)
+            (mp, Rp), (mm, Rm) = (
+                _task_pose(model, ws, _along(model, q, dv, EPS)),
+                _task_pose(model, ws, _along(model, q, dv, -EPS)),
             )
             col = (mp - mm) / (2 * EPS)
             for a, rows in enumerate(lay.arm_task):

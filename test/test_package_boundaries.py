@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import ast
 import os
-import subprocess
 import sys
 from pathlib import Path
+
+import pytest
+
+from conftest import Procs, domain
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 ROS_MODULES = ("rclpy", "rosidl", "rcl_interfaces", "std_msgs", "sensor_msgs", "geometry_msgs", "builtin_interfaces")
@@ -29,7 +32,7 @@ def test_pnmpc_core_source_imports_nothing_from_ros() -> None:
         assert not bad, f"{path} imports {bad}"
 
 
-def test_importing_the_core_and_plant_loads_no_ros_module() -> None:
+def test_importing_the_core_and_plant_loads_no_ros_module(procs: Procs) -> None:
     code = (
         "import sys, pkgutil, importlib, pnmpc_core, plant_sim\n"
         "for pkg in (pnmpc_core, plant_sim):\n"
@@ -38,14 +41,15 @@ def test_importing_the_core_and_plant_loads_no_ros_module() -> None:
         f"bad = [m for m in sys.modules if m.split('.')[0] in {ROS_MODULES!r}]\n"
         "print(bad); sys.exit(1 if bad else 0)\n"
     )
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    r = procs.run([sys.executable, "-c", code], timeout=120)
     assert r.returncode == 0, r.stdout + r.stderr
 
 
-def test_ros_wheels_work_without_sourcing_a_setup_file(tmp_path) -> None:
+@pytest.mark.dds
+def test_ros_wheels_work_without_sourcing_a_setup_file(procs: Procs, tmp_path) -> None:
     """In an environment with no ROS variables, importing pnmpc_ros makes the ament index usable."""
     env = {k: v for k, v in os.environ.items() if not k.startswith(("AMENT", "ROS_", "RMW_", "COLCON"))}
-    env["ROS_DOMAIN_ID"] = "151"
+    env["ROS_DOMAIN_ID"] = str(domain(18))
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     code = (
         "import pnmpc_ros, os\n"
@@ -57,11 +61,11 @@ def test_ros_wheels_work_without_sourcing_a_setup_file(tmp_path) -> None:
         "rclpy.init(); n = rclpy.create_node('env_probe'); n.create_publisher(JointState, 'probe', 1)\n"
         "print(get_rmw_implementation_identifier()); n.destroy_node(); rclpy.shutdown()\n"
     )
-    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env,
-                       cwd=tmp_path)  # fmt: skip
+    r = procs.run([sys.executable, "-c", code], env=env, cwd=tmp_path, timeout=120)
     assert r.returncode == 0, r.stderr
     lines = r.stdout.split()
-    assert lines[0].endswith("share/sensor_msgs") and lines[-1] == "rmw_fastrtps_cpp"
+    assert lines[0].endswith("share/sensor_msgs")
+    assert lines[-1] == "rmw_fastrtps_cpp"
 
 
 def test_topics_doc_matches_the_topology() -> None:

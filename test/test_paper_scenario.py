@@ -10,8 +10,8 @@ from __future__ import annotations
 import dataclasses
 
 import pytest
-from conftest import CONFIG
 
+from conftest import CONFIG
 from plant_sim.plant import PerturbationSettings, PlantSettings, load_plant_settings
 from plant_sim.scenario.closed_loop import run_scenario
 from pnmpc_core.controller import load_controller_settings
@@ -39,15 +39,18 @@ def test_pnmpc_tracks_eq23_to_a_tenth_of_a_millimetre(nominal) -> None:
     m = nominal["pnmpc"]
     assert m["rms_position_error_m"] <= 1e-4
     assert 0.5 * 4.06e-6 <= m["rms_position_error_m"] <= 2.0 * 4.06e-6
-    assert m["passivity_violations"] == 0 and m["fallback_samples"] == 0
+    assert m["passivity_violations"] == 0
+    assert m["fallback_samples"] == 0
     # the actuator limits were enforced, and they bound in the transient
-    assert m["peak_joint_torque_nm"] <= 50.0 + 1e-9 and m["peak_base_force_n"] <= 100.0 + 1e-9
+    assert m["peak_joint_torque_nm"] <= 50.0 + 1e-9
+    assert m["peak_base_force_n"] <= 100.0 + 1e-9
     assert m["peak_joint_torque_nm"] == pytest.approx(50.0)
 
 
 def test_pnmpc_settles_within_a_second_and_no_slower_than_the_passivity_law(nominal) -> None:
     m, fs = nominal["pnmpc"], nominal["passivity"]
-    assert m["settling_time_s"] is not None and m["settling_time_s"] <= 1.0
+    assert m["settling_time_s"] is not None
+    assert m["settling_time_s"] <= 1.0
     assert m["settling_time_s"] <= fs["settling_time_s"]
 
 
@@ -68,8 +71,9 @@ def test_bias_corrected_pnmpc_is_robust_to_a_payload_off_by_20_percent(model, se
 
 def test_bias_correction_recovers_heavier_wrist_links(model, settings) -> None:
     """Links 5-7 of the tracked arm 20 % heavier in the plant only (the prototype's case)."""
-    plant = PlantSettings(perturbation=PerturbationSettings(
-        link_mass={"left_link_5": 1.2, "left_link_6": 1.2, "left_link_7": 1.2}))  # fmt: skip
+    plant = PlantSettings(
+        perturbation=PerturbationSettings(link_mass={"left_link_5": 1.2, "left_link_6": 1.2, "left_link_7": 1.2})
+    )
     off = dataclasses.replace(settings, bias=dataclasses.replace(settings.bias, enabled=False))
     with_bias = run_scenario(model, plant, settings, controller="passivity", duration_s=DURATION).metrics
     without = run_scenario(model, plant, off, controller="passivity", duration_s=DURATION).metrics

@@ -6,8 +6,8 @@ import re
 
 import numpy as np
 import pytest
-from conftest import CONFIG, write_yaml
 
+from conftest import CONFIG, write_yaml
 from plant_sim.errors import PlantError
 from plant_sim.plant import (
     ContactSettings,
@@ -36,7 +36,7 @@ def test_zero_input_conserves_momentum_and_energy_for_ten_seconds(model: RobotMo
     E0 = kinetic_energy(model, ws, q0, v0)
     L0, H0 = momentum_world(model, ws, q0, v0)
     worst = [0.0, 0.0, 0.0]
-    for q, v in zip(traj.q, traj.v):
+    for q, v in zip(traj.q, traj.v, strict=True):
         L, H = momentum_world(model, ws, q, v)
         worst[0] = max(worst[0], abs(kinetic_energy(model, ws, q, v) - E0) / E0)
         worst[1] = max(worst[1], np.linalg.norm(L - L0) / np.linalg.norm(L0))
@@ -103,7 +103,8 @@ def test_contact_can_be_switched_off(model: RobotModel) -> None:
     plant.reset(q, v)
     plant.step(100)
     meas = plant.measure()
-    assert not meas.in_contact and np.all(meas.contact_force == 0.0)
+    assert not meas.in_contact
+    assert np.all(meas.contact_force == 0.0)
 
 
 def test_noise_is_seeded_and_deterministic(model: RobotModel) -> None:
@@ -121,7 +122,7 @@ def test_noise_is_seeded_and_deterministic(model: RobotModel) -> None:
 
     a, b = measurements(noise), measurements(noise)
     c = measurements(NoiseSettings(seed=4, joint_position_rad=1e-3, base_attitude_rad=1e-3))
-    for x, y in zip(a, b):
+    for x, y in zip(a, b, strict=True):
         np.testing.assert_array_equal(x, y)
     assert not np.allclose(a[0], c[0])
     q, _ = model.initial_state()
@@ -142,8 +143,9 @@ def test_runs_are_bitwise_deterministic(model: RobotModel) -> None:
 
 def test_perturbation_scales_the_plants_payload_and_links(model: RobotModel) -> None:
     nominal = _plant(model)
-    heavy = _plant(model, perturbation=PerturbationSettings(payload_mass=1.2, payload_inertia=0.8,
-                                                             link_mass={"left_link_5": 1.2}))  # fmt: skip
+    heavy = _plant(
+        model, perturbation=PerturbationSettings(payload_mass=1.2, payload_inertia=0.8, link_mass={"left_link_5": 1.2})
+    )
     assert heavy.model.body_mass.sum() == pytest.approx(nominal.model.body_mass.sum() + 2.0 + 0.6)
     b = heavy.model.body("payload").id
     np.testing.assert_allclose(heavy.model.body_inertia[b], nominal.model.body_inertia[b] * 0.8)
@@ -169,11 +171,13 @@ def test_plant_settings_errors_name_file_and_key(tmp_path) -> None:
 
 def test_shipped_plant_config_loads() -> None:
     s = load_plant_settings(CONFIG / "plant.yaml")
-    assert s.integrator == "RK4" and s.contact.enabled and s.perturbation.is_nominal
+    assert s.integrator == "RK4"
+    assert s.contact.enabled
+    assert s.perturbation.is_nominal
 
 
 def test_contact_on_an_unknown_arm_is_an_error(model: RobotModel) -> None:
-    with pytest.raises(PlantError, match="contact.arm: no arm named 'middle'"):
+    with pytest.raises(PlantError, match=re.escape("contact.arm: no arm named 'middle'")):
         _plant(model, contact=ContactSettings(arm="middle"))
 
 

@@ -7,8 +7,8 @@ import re
 
 import numpy as np
 import pytest
-from conftest import variant, write_yaml
 
+from conftest import variant, write_yaml
 from pnmpc_core.description import load_robot_description
 from pnmpc_core.errors import PnmpcError
 from pnmpc_core.model import RobotModel, ee_positions
@@ -19,9 +19,13 @@ def test_default_robot_has_papers_masses_and_two_seven_dof_arms(model: RobotMode
     assert [a.name for a in d.arms] == ["left", "right"]
     assert [a.dof for a in d.arms] == [7, 7]
     assert [j.link.mass_kg for j in d.arms[0].joints] == [1, 1, 3, 5, 3, 1, 3]  # Table 1
-    assert d.spacecraft.body.mass_kg == 40 and d.payload is not None and d.payload.body.mass_kg == 10
+    assert d.spacecraft.body.mass_kg == 40
+    assert d.payload is not None
+    assert d.payload.body.mass_kg == 10
     assert model.total_mass == pytest.approx(40 + 10 + 2 * 17)
-    assert model.layout.n_task == 18 and model.layout.n_v == 20 and model.layout.n_q == 21
+    assert model.layout.n_task == 18
+    assert model.layout.n_v == 20
+    assert model.layout.n_q == 21
 
 
 def test_initial_left_end_effector_is_at_the_papers_start_point(model: RobotModel) -> None:
@@ -37,13 +41,13 @@ def test_urdf_names_each_end_effector_frame_after_its_arm(model: RobotModel) -> 
         assert model.pin_model.existFrame(name)
 
 
-@pytest.mark.parametrize("n_arms, n_task, n_v", [(1, 12, 13), (3, 24, 25)])
+@pytest.mark.parametrize(("n_arms", "n_task", "n_v"), [(1, 12, 13), (3, 24, 25)])
 def test_one_and_three_arm_variants_size_the_task_from_the_config(
     tmp_path, robot_yaml, n_arms: int, n_task: int, n_v: int
 ) -> None:
     path = write_yaml(tmp_path / "robot.yaml", variant(robot_yaml, n_arms))
     m = RobotModel.from_yaml(path)
-    q, v = m.initial_state()
+    q, _v = m.initial_state()
     ws = m.create_workspace()
     from pnmpc_core.task_space import task_dynamics
 
@@ -143,7 +147,8 @@ def test_table2_inertias_are_uniform_boxes_except_link7_and_the_payload(model: R
         np.testing.assert_allclose(body.inertia_g_m2, _box_inertia_g_m2(body.mass_kg, body.box_m), rtol=0.02)
     # Link 7: Table 1's 1 x 0.1 x 0.1 m, 3 kg prism would have 252 g m^2; Table 2 prints 1.7.
     table1_link7 = _box_inertia_g_m2(3.0, (1.0, 0.1, 0.1))
-    assert table1_link7[1] == pytest.approx(252.5) and abs(table1_link7[1] - 1.7) > 100
+    assert table1_link7[1] == pytest.approx(252.5)
+    assert abs(table1_link7[1] - 1.7) > 100
     link7 = d.arms[0].joints[6].link  # what we use: a 0.1 m cube of 3 kg
     np.testing.assert_allclose(link7.inertia_g_m2, _box_inertia_g_m2(3.0, (0.1, 0.1, 0.1)))
     # Payload: Table 2 prints 830 on every axis; Table 1's prism gives (967, 267, 967).

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import json
 import sys
-import time
+from pathlib import Path
+from typing import Any
 
 import rclpy
 from rclpy.node import Node
@@ -22,31 +23,41 @@ def main() -> None:
     if not client.wait_for_services(timeout_sec=30.0):
         raise SystemExit("parameter services not found")
 
-    def run(fut):  # noqa: ANN001, ANN202
+    def run(fut: Any) -> Any:
         rclpy.spin_until_future_complete(node, fut, timeout_sec=10.0)
         return fut.result()
 
     get_only = len(sys.argv) > 3 and sys.argv[3] == "--get-only"
-    names = ["mode", "use_sim_time", "robot_config"] if get_only else [
-        "variant", "horizon", "weights.velocity", "mode", "use_sim_time"]  # fmt: skip
+    names = (
+        ["mode", "use_sim_time", "robot_config"]
+        if get_only
+        else ["variant", "horizon", "weights.velocity", "mode", "use_sim_time"]
+    )
     got = run(client.get_parameters(names))
-    values = {n: Parameter.from_parameter_msg(type("P", (), {"name": n, "value": v})()).value
-              for n, v in zip(names, got.values)}  # fmt: skip
+    values = {
+        n: Parameter.from_parameter_msg(type("P", (), {"name": n, "value": v})()).value
+        for n, v in zip(names, got.values, strict=True)
+    }
     if get_only:
-        json.dump({"values": values}, open(out, "w"))
+        Path(out).write_text(json.dumps({"values": values}))
         node.destroy_node()
         rclpy.shutdown()
         return
     results = {}
-    for name, value in (("weights.velocity", 5.0), ("weights.velocity", -1.0), ("horizon", 20),
-                        ("gains.omega", 25.0), ("gains.zeta", 0.0)):  # fmt: skip
+    for name, value in (
+        ("weights.velocity", 5.0),
+        ("weights.velocity", -1.0),
+        ("horizon", 20),
+        ("gains.omega", 25.0),
+        ("gains.zeta", 0.0),
+    ):
         r = run(client.set_parameters([Parameter(name, value=value)]))
         results[f"{name}={value}"] = {"ok": r.results[0].successful, "reason": r.results[0].reason}
-    time.sleep(0.2)
+    # Each reply comes after the node's callback has accepted or refused the value: read them back now.
     after = run(client.get_parameters(["weights.velocity", "gains.omega", "gains.zeta"]))
-    for name, v in zip(("weights.velocity", "gains.omega", "gains.zeta"), after.values):
+    for name, v in zip(("weights.velocity", "gains.omega", "gains.zeta"), after.values, strict=True):
         values[f"{name}_after"] = v.double_value
-    json.dump({"values": values, "set": results}, open(out, "w"))
+    Path(out).write_text(json.dumps({"values": values, "set": results}))
     node.destroy_node()
     rclpy.shutdown()
 
