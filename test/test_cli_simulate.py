@@ -26,14 +26,19 @@ def test_simulate_zero_writes_urdf_trajectory_metrics_and_figure(tmp_path) -> No
     assert (out / "robot.urdf").read_text().startswith("<?xml")
     with np.load(out / "trajectory.npz") as z:
         t, q, v, tau = z["t"], z["q"], z["v"], z["tau"]
-    assert t.shape == (501,) and q.shape == (501, 21) and v.shape == (501, 20) and tau.shape == (501, 20)
+    assert t.shape == (501,)
+    assert q.shape == (501, 21)
+    assert v.shape == (501, 20)
+    assert tau.shape == (501, 20)
     np.testing.assert_allclose(np.linalg.norm(q[:, 3:7], axis=1), 1.0, atol=1e-12)  # x y z w quaternion
     assert np.all(tau == 0.0)
     metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["controller"] == "zero" and metrics["samples"] == 501
+    assert metrics["controller"] == "zero"
+    assert metrics["samples"] == 501
     assert metrics["linear_momentum_max_relative_drift"] < 1e-6
     png = out / "overview.png"
-    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert png.stat().st_size > 20_000
 
 
 def test_simulate_with_the_same_seed_is_reproducible(tmp_path) -> None:
@@ -48,7 +53,7 @@ def test_simulate_with_the_same_seed_is_reproducible(tmp_path) -> None:
 
 
 @pytest.mark.parametrize(
-    "args, message",
+    ("args", "message"),
     [
         (["--duration", "-1"], "--duration: must be a positive finite number"),
         (["--duration", "nan"], "--duration: must be a positive finite number"),
@@ -71,8 +76,10 @@ def test_simulate_refuses_to_overwrite_a_non_empty_folder(tmp_path) -> None:
     keep = out / "precious.txt"
     keep.write_text("keep me")
     r = _run("simulate", "--duration", "0.1", "--out", str(out))
-    assert r.returncode == 2 and "folder is not empty" in r.stderr
-    assert keep.read_text() == "keep me" and sorted(p.name for p in out.iterdir()) == ["precious.txt"]
+    assert r.returncode == 2
+    assert "folder is not empty" in r.stderr
+    assert keep.read_text() == "keep me"
+    assert sorted(p.name for p in out.iterdir()) == ["precious.txt"]
 
 
 def test_simulate_reports_a_bad_config_by_file_and_key(tmp_path) -> None:
@@ -101,7 +108,7 @@ def test_simulate_pnmpc_writes_tracking_arrays_metrics_and_figures(tmp_path) -> 
         for key in ("V", "supply_rate", "passivity_margin", "fallback", "solve_time_s", "F", "F_s", "bias"):
             assert key in z.files
     metrics = json.loads((out / "metrics.json").read_text())
-    assert METRIC_KEYS <= set(metrics)
+    assert set(metrics) >= METRIC_KEYS
     assert set(metrics["solve_time_ms"]) == {"median", "p99", "max"}
     assert metrics["rms_position_error_m"] is None  # a 0.4 s run has no t >= 2 s
     for png in ("tracking.png", "passivity.png"):
@@ -113,7 +120,8 @@ def test_compare_writes_a_table_json_and_figures_for_every_variant(tmp_path) -> 
     r = _run("compare", "--duration", "0.2", "--out", str(out), "--variants", "pnmpc", "passivity")
     assert r.returncode == 0, r.stderr
     table = (out / "comparison.md").read_text()
-    assert "| pnmpc (V + constraint) |" in table and "| passivity (F_s alone, clipped) |" in table
+    assert "| pnmpc (V + constraint) |" in table
+    assert "| passivity (F_s alone, clipped) |" in table
     data = json.loads((out / "comparison.json").read_text())
     assert set(data["metrics"]) == {"pnmpc", "passivity"}
     # The table is the JSON rendered: nothing in it comes from anywhere else.
