@@ -45,8 +45,17 @@ def test_simulate_with_the_same_seed_is_reproducible(tmp_path) -> None:
     # --deadline 0: a wall-clock solver deadline makes a loaded machine fall back to F_s where an
     # idle one does not (by design); without it the run depends on the seed alone.
     for name in ("a", "b"):
-        r = _run("simulate", "--duration", "0.2", "--initial-velocity-seed", "3", "--deadline", "0",
-                 "--out", str(tmp_path / name))  # fmt: skip
+        r = _run(
+            "simulate",
+            "--duration",
+            "0.2",
+            "--initial-velocity-seed",
+            "3",
+            "--deadline",
+            "0",
+            "--out",
+            str(tmp_path / name),
+        )
         assert r.returncode == 0, r.stderr
     with np.load(tmp_path / "a" / "trajectory.npz") as a, np.load(tmp_path / "b" / "trajectory.npz") as b:
         np.testing.assert_array_equal(a["q"], b["q"])
@@ -92,10 +101,21 @@ def test_simulate_reports_a_bad_config_by_file_and_key(tmp_path) -> None:
 
 
 METRIC_KEYS = {
-    "controller", "rms_position_error_m", "max_position_error_m", "settling_time_s", "passivity_violations",
-    "fallback_samples", "solve_time_ms", "peak_joint_torque_nm", "peak_base_force_n", "peak_base_torque_nm",
-    "peak_joint_rate_rad_s", "peak_contact_force_n", "passivity_imposed_samples", "passivity_binding_samples",
-}  # fmt: skip
+    "controller",
+    "rms_position_error_m",
+    "max_position_error_m",
+    "settling_time_s",
+    "passivity_violations",
+    "fallback_samples",
+    "solve_time_ms",
+    "peak_joint_torque_nm",
+    "peak_base_force_n",
+    "peak_base_torque_nm",
+    "peak_joint_rate_rad_s",
+    "peak_contact_force_n",
+    "passivity_imposed_samples",
+    "passivity_binding_samples",
+}
 
 
 def test_simulate_pnmpc_writes_tracking_arrays_metrics_and_figures(tmp_path) -> None:

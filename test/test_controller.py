@@ -7,8 +7,8 @@ import re
 
 import numpy as np
 import pytest
-from conftest import CONFIG, write_yaml
 
+from conftest import CONFIG, write_yaml
 from pnmpc_core.controller import (
     ControllerSettings,
     PassivitySettings,
@@ -76,14 +76,16 @@ def _closed_form_first_move(ctl: PnmpcController, td, x0: np.ndarray) -> np.ndar
 @pytest.mark.parametrize("variant", ["pnmpc", "nmpc"])
 @pytest.mark.parametrize("backend", ["daqp", "osqp"])
 def test_unconstrained_qp_solution_equals_the_closed_form(model: RobotModel, variant: str, backend: str) -> None:
-    ctl = _controller(model, variant=variant, solver=SolverSettings(backend=backend),
-                      reference=ReferenceSettings(kind="hold"))  # fmt: skip
+    ctl = _controller(
+        model, variant=variant, solver=SolverSettings(backend=backend), reference=ReferenceSettings(kind="hold")
+    )
     ctl.imposes_passivity = False  # the closed form has no inequality: switch the one row off
     rng = np.random.default_rng(10)
     for k in range(3):
         q, v = _near_reference_state(model, rng, scale=1e-5)  # small enough that no limit binds
         out = ctl.step(0.002 * k, q, v)
-        assert not out.diagnostics.fallback and not out.diagnostics.saturated
+        assert not out.diagnostics.fallback
+        assert not out.diagnostics.saturated
         td = task_dynamics(model, ctl.ws, q, v)
         du0 = _closed_form_first_move(ctl, td, np.concatenate([out.e, out.edot]))
         du0_qp = out.F - out.F_s
@@ -113,8 +115,9 @@ def test_passivity_constraint_holds_on_every_applied_input_of_the_paper_transien
     s = load_controller_settings(CONFIG / "controller.yaml")
     # A lightly damped stage cost (velocity weight 1), under which the optimiser pushes against the
     # constraint: with the default (10) it never binds on this scenario (docs/results.md).
-    s = dataclasses.replace(s, deadline_s=0.0, passivity=PassivitySettings(rho=0.05),
-                            weights=dataclasses.replace(s.weights, velocity=1.0))  # fmt: skip
+    s = dataclasses.replace(
+        s, deadline_s=0.0, passivity=PassivitySettings(rho=0.05), weights=dataclasses.replace(s.weights, velocity=1.0)
+    )
     res = run_scenario(model, PlantSettings(), s, controller="pnmpc", duration_s=0.6)
     a = res.arrays
     assert passivity_violations(a) == 0
@@ -142,7 +145,8 @@ def test_solver_failure_falls_back_to_the_terminal_law_and_is_flagged(model: Rob
     ctl = _controller(model, solver=SolverSettings(backend="osqp", max_iter=1, check_termination=1, polish=False))
     q, v = _near_reference_state(model, np.random.default_rng(13), scale=0.05)
     out = ctl.step(0.0, q, v)
-    assert out.diagnostics.fallback and "not solved" in out.diagnostics.fallback_reason
+    assert out.diagnostics.fallback
+    assert "not solved" in out.diagnostics.fallback_reason
     td = task_dynamics(model, ctl.ws, q, v)
     tau_s = np.clip(td.J.T @ out.F_s - 20.0 * td.N.T @ (td.M @ v), -model.torque_limits, model.torque_limits)
     np.testing.assert_allclose(out.tau, tau_s, atol=1e-9)
@@ -152,7 +156,8 @@ def test_a_solve_past_its_deadline_falls_back(model: RobotModel) -> None:
     ctl = _controller(model, deadline_s=1e-9)
     q, v = _near_reference_state(model, np.random.default_rng(14))
     d = ctl.step(0.0, q, v).diagnostics
-    assert d.fallback and d.fallback_reason.startswith("deadline")
+    assert d.fallback
+    assert d.fallback_reason.startswith("deadline")
 
 
 def test_bad_bias_input_is_rejected(model: RobotModel) -> None:
@@ -197,9 +202,12 @@ def test_new_gains_act_from_the_next_step_as_if_configured_from_the_start(model:
         tight.set_gains(GainSettings(omega=1e-3, zeta=1e-3, null_space_damping=1.0))
 
 
-def test_controller_settings_errors_name_file_and_key(tmp_path, model: RobotModel) -> None:
+def test_controller_settings_errors_name_file_and_key(tmp_path) -> None:
     cases = [
-        ({"horizon": 10, "blocking": [1, 3, 5]}, "blocking: block lengths [1, 3, 5] must be >= 1 and sum to horizon = 10"),
+        (
+            {"horizon": 10, "blocking": [1, 3, 5]},
+            "blocking: block lengths [1, 3, 5] must be >= 1 and sum to horizon = 10",
+        ),
         ({"variant": "mpc"}, "variant: must be one of"),
         ({"gains": {"omega": -1.0}}, "gains.omega: must be positive"),
         ({"passivity": {"rho": 1.0, "nu_p": 1.0}}, "passivity.nu_p: 4 rho nu_p = 4 > 1"),
@@ -219,9 +227,10 @@ def test_rho_that_excludes_the_terminal_law_is_refused_at_start(model: RobotMode
 
 def test_shipped_controller_config_loads_and_reference_starts_at_papers_offset(model: RobotModel) -> None:
     s = load_controller_settings(CONFIG / "controller.yaml")
-    assert s.variant == "pnmpc" and s.horizon == sum(s.blocking)
+    assert s.variant == "pnmpc"
+    assert s.horizon == sum(s.blocking)
     ref = make_reference(s.reference, model.layout, initial_task_pose(model))
-    mu_r, mud_r, mudd_r = ref.sample(np.array([0.0]))
+    mu_r, _mud_r, _mudd_r = ref.sample(np.array([0.0]))
     np.testing.assert_allclose(mu_r[0, 6:9], [0.4, 0.25 + 0.04 * np.sin(1.6), 0.5])
     ws = model.create_workspace()
     q, v = model.initial_state()

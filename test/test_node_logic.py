@@ -279,7 +279,7 @@ def test_controller_in_lockstep_answers_every_sample_in_order_once_its_inputs_ar
     assert np.abs(tau).max() > 0
 
 
-def test_controller_re_sends_its_command_for_a_repeated_sample(model, settings) -> None:
+def test_controller_re_sends_its_command_for_a_repeated_sample(model, settings, monkeypatch) -> None:
     pubs = FakePublishers()
     ctl = _controller(model, settings, "lockstep", pubs)
     h = {t.name: hh for t, hh in ctl.handlers()}
@@ -290,7 +290,7 @@ def test_controller_re_sends_its_command_for_a_repeated_sample(model, settings) 
     h[topo.BASE_ODOM.name](states[0][1])
     steps = []
     real_step = ctl.controller.step
-    ctl.controller.step = lambda *a, **k: steps.append(1) or real_step(*a, **k)  # type: ignore[method-assign]
+    monkeypatch.setattr(ctl.controller, "step", lambda *a, **k: steps.append(1) or real_step(*a, **k))
     h[topo.JOINT_STATES.name](states[0][0])  # a late joiner made the plant send sample 0 again
     cmds = pubs.sent[topo.COMMAND.name]
     assert len(cmds) == 2

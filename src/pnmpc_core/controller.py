@@ -34,7 +34,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Literal
+from typing import Literal, TypeGuard
 
 import numpy as np
 
@@ -48,6 +48,11 @@ from .task_space import TaskDynamics, task_dynamics
 
 Variant = Literal["pnmpc", "pnmpc1", "nmpc", "passivity"]
 VARIANTS: tuple[str, ...] = ("pnmpc", "pnmpc1", "nmpc", "passivity")
+
+
+def is_variant(name: str) -> TypeGuard[Variant]:
+    """Is ``name`` one of the controller variants (for the type checker too)?"""
+    return name in VARIANTS
 
 
 @dataclass(frozen=True)
@@ -81,7 +86,9 @@ class WeightSettings:
             if getattr(self, name) < 0:
                 raise SettingsValueError(name, f"must be >= 0, got {getattr(self, name)}")
         if not self.input > 0:
-            raise SettingsValueError("input", f"must be positive (W > 0 keeps the QP strictly convex), got {self.input}")
+            raise SettingsValueError(
+                "input", f"must be positive (W > 0 keeps the QP strictly convex), got {self.input}"
+            )
 
 
 @dataclass(frozen=True)
@@ -96,7 +103,9 @@ class PassivitySettings:
         if self.rho < 0 or self.nu_p < 0:
             raise SettingsValueError("rho" if self.rho < 0 else "nu_p", "passivity indices must be >= 0")
         if 4.0 * self.rho * self.nu_p > 1.0:
-            raise SettingsValueError("nu_p", f"4 rho nu_p = {4 * self.rho * self.nu_p:.3g} > 1: the constraint is empty")
+            raise SettingsValueError(
+                "nu_p", f"4 rho nu_p = {4 * self.rho * self.nu_p:.3g} > 1: the constraint is empty"
+            )
         if self.cuts < 1:
             raise SettingsValueError("cuts", f"must be >= 1, got {self.cuts}")
 
@@ -425,6 +434,9 @@ class PnmpcController:
         self, td: TaskDynamics, x0: np.ndarray, z: np.ndarray, F_ff: np.ndarray, tau0: np.ndarray
     ) -> tuple[np.ndarray, QpResult, str]:
         """Solve the QP; return (du_0, result, fallback reason or '')."""
+        qp = self._qp
+        if qp is None:
+            raise PnmpcError(f"variant {self.settings.variant}: solves no QP")
         n = self.n
         p = self.settings.passivity
         H, g, A, lo, hi, _ = self.build_qp(td, x0, F_ff, tau0)
@@ -462,7 +474,7 @@ class PnmpcController:
             remaining = deadline - (time.perf_counter() - t0) if deadline > 0 else 0.0
             if deadline > 0 and remaining <= 0:
                 break
-            res = self._qp.solve(Hs, gs, As, lo, hi, time_limit_s=remaining)
+            res = qp.solve(Hs, gs, As, lo, hi, time_limit_s=remaining)
             self.last_qp = (Hs, gs, As, lo, hi)  # the scaled QP just solved (du_0 = T s[:n]), for benchmarks
             if not res.solved or res.x is None:
                 return du0, res, f"QP not solved ({res.status})"

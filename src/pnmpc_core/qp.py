@@ -56,7 +56,7 @@ class QpResult:
 
 class QpSolver(Protocol):
     def solve(
-        self, H: np.ndarray, g: np.ndarray, A: np.ndarray, l: np.ndarray, u: np.ndarray, *, time_limit_s: float
+        self, H: np.ndarray, g: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.ndarray, *, time_limit_s: float
     ) -> QpResult: ...
 
 
@@ -98,10 +98,10 @@ class OsqpSolver:
         self._y_prev: np.ndarray | None = None
 
     def solve(
-        self, H: np.ndarray, g: np.ndarray, A: np.ndarray, l: np.ndarray, u: np.ndarray, *, time_limit_s: float
+        self, H: np.ndarray, g: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.ndarray, *, time_limit_s: float
     ) -> QpResult:
         t0 = time.perf_counter()
-        self.solver.update(Px=H[self._h_idx], q=g, Ax=A[self._a_idx], l=l, u=u)
+        self.solver.update(Px=H[self._h_idx], q=g, Ax=A[self._a_idx], l=lo, u=hi)
         if time_limit_s > 0:
             self.solver.update_settings(time_limit=time_limit_s, verbose=False)
         if self._x_prev is not None:
@@ -132,12 +132,15 @@ class DaqpSolver:
         self._settings = settings
 
     def solve(
-        self, H: np.ndarray, g: np.ndarray, A: np.ndarray, l: np.ndarray, u: np.ndarray, *, time_limit_s: float
+        self, H: np.ndarray, g: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.ndarray, *, time_limit_s: float
     ) -> QpResult:
+        # DAQP's Python interface takes no time limit: it solves to the end, and the controller
+        # checks its deadline after the solve (a late answer falls back to F_s).
+        del time_limit_s
         t0 = time.perf_counter()
-        sense = np.zeros(len(l), dtype=np.int32)
+        sense = np.zeros(len(lo), dtype=np.int32)
         x, _, flag, info = self._daqp.solve(
-            np.ascontiguousarray(H), g, np.ascontiguousarray(A), np.minimum(u, INF), np.maximum(l, -INF), sense
+            np.ascontiguousarray(H), g, np.ascontiguousarray(A), np.minimum(hi, INF), np.maximum(lo, -INF), sense
         )
         dt = time.perf_counter() - t0
         solved = flag == 1 and np.all(np.isfinite(x))

@@ -41,8 +41,9 @@ def _settings(args: argparse.Namespace) -> tuple[RobotModel, PlantSettings, Cont
     model = RobotModel.from_yaml(args.config)
     plant_settings = load_plant_settings(args.plant_config)
     if args.payload_scale is not None:
-        pert = dataclasses.replace(plant_settings.perturbation, payload_mass=args.payload_scale,
-                                   payload_inertia=args.payload_scale)  # fmt: skip
+        pert = dataclasses.replace(
+            plant_settings.perturbation, payload_mass=args.payload_scale, payload_inertia=args.payload_scale
+        )
         plant_settings = dataclasses.replace(plant_settings, perturbation=pert)
     ctl = load_controller_settings(args.controller_config)
     if args.horizon is not None:
@@ -58,21 +59,32 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     out = prepare_out(Path(args.out), args.overwrite)
     model, plant_settings, ctl = _settings(args)
     with ProgressBar(f"simulate {args.controller}") as bar:
-        result = run_scenario(model, plant_settings, ctl, controller=args.controller, duration_s=args.duration,
-                              initial_velocity_seed=args.initial_velocity_seed, on_progress=bar.update)  # fmt: skip
+        result = run_scenario(
+            model,
+            plant_settings,
+            ctl,
+            controller=args.controller,
+            duration_s=args.duration,
+            initial_velocity_seed=args.initial_velocity_seed,
+            on_progress=bar.update,
+        )
     m = write_run(out, model, result.arrays, result.metrics, f"pnmpc simulate --controller {args.controller}")
-    print(f"wrote {out}: robot.urdf, trajectory.npz, metrics.json and figures "
-          f"({m['samples']} samples, {result.wall_time_s:.1f} s wall)")  # fmt: skip
+    print(
+        f"wrote {out}: robot.urdf, trajectory.npz, metrics.json and figures "
+        f"({m['samples']} samples, {result.wall_time_s:.1f} s wall)"
+    )
     if m["rms_position_error_m"] is not None:
-        print(f"{args.controller}: RMS error {1e3 * m['rms_position_error_m']:.4f} mm over t >= 2 s, "
-              f"settling {m['settling_time_s']} s, fallbacks {m['fallback_samples']}")  # fmt: skip
+        print(
+            f"{args.controller}: RMS error {1e3 * m['rms_position_error_m']:.4f} mm over t >= 2 s, "
+            f"settling {m['settling_time_s']} s, fallbacks {m['fallback_samples']}"
+        )
     return 0
 
 
-def _fmt(x: object, scale: float = 1.0, digits: int = 4) -> str:
+def _fmt(x: float | None, scale: float = 1.0, digits: int = 4) -> str:
     if x is None:
         return "n/a"
-    return f"{float(x) * scale:.{digits}g}"  # type: ignore[arg-type]
+    return f"{float(x) * scale:.{digits}g}"
 
 
 #: What each variant of ``pnmpc compare`` is, for its table's first column.
@@ -176,7 +188,13 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     cfg = default_config_dir()
-    parser = argparse.ArgumentParser(prog="pnmpc", description="Passivity-based NMPC of a free-flying two-arm space robot (Kalaycioglu & De Ruiter 2023): offline simulation and comparison, and the ROS 2 node suite.")
+    parser = argparse.ArgumentParser(
+        prog="pnmpc",
+        description=(
+            "Passivity-based NMPC of a free-flying two-arm space robot (Kalaycioglu & De Ruiter 2023): "
+            "offline simulation and comparison, and the ROS 2 node suite."
+        ),
+    )
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def common(p: argparse.ArgumentParser) -> None:
@@ -187,22 +205,35 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--plant-config", default=str(cfg / "plant.yaml"), help="plant settings YAML")
         p.add_argument("--controller-config", default=str(cfg / "controller.yaml"), help="controller settings YAML")
         p.add_argument("--horizon", type=positive_int, default=None, help="override the horizon Np")
-        p.add_argument("--payload-scale", type=positive_float, default=None,
-                       help="scale the plant's payload mass and inertia (the model keeps the nominal)")  # fmt: skip
+        p.add_argument(
+            "--payload-scale",
+            type=positive_float,
+            default=None,
+            help="scale the plant's payload mass and inertia (the model keeps the nominal)",
+        )
         p.add_argument("--no-bias", action="store_true", help="switch the bias correction off")
-        p.add_argument("--deadline", type=non_negative_float, default=None,
-                       help="solver deadline in s (0: no check, so results do not depend on machine load)")  # fmt: skip
+        p.add_argument(
+            "--deadline",
+            type=non_negative_float,
+            default=None,
+            help="solver deadline in s (0: no check, so results do not depend on machine load)",
+        )
 
     sim = sub.add_parser("simulate", help="run the MuJoCo plant offline (no DDS) and write its outputs")
     sim.add_argument("--controller", choices=CONTROLLERS, default="pnmpc")
-    sim.add_argument("--initial-velocity-seed", type=seed, default=None,
-                     help="start from a seeded random velocity instead of rest")  # fmt: skip
+    sim.add_argument(
+        "--initial-velocity-seed", type=seed, default=None, help="start from a seeded random velocity instead of rest"
+    )
     common(sim)
     sim.set_defaults(func=cmd_simulate)
 
     cmp_ = sub.add_parser("compare", help="run every controller on the same scenario; table and figures")
-    cmp_.add_argument("--variants", nargs="+", choices=[c for c in CONTROLLERS if c != "zero"],
-                      default=["pnmpc", "pnmpc1", "nmpc", "passivity"])  # fmt: skip
+    cmp_.add_argument(
+        "--variants",
+        nargs="+",
+        choices=[c for c in CONTROLLERS if c != "zero"],
+        default=["pnmpc", "pnmpc1", "nmpc", "passivity"],
+    )
     common(cmp_)
     cmp_.set_defaults(func=cmd_compare)
 

@@ -12,24 +12,22 @@ import sys
 import threading
 
 # One BLAS thread per node: the suite's matrices are small, and idle BLAS threads that spin on
-# two cores steal the time of the node that is computing.
-for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+# two cores steal the time of the node that is computing. (Set before numpy is imported.)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")
 
-from . import ensure_ros_environment  # noqa: E402
+# Importing pnmpc_ros points the ament index at the PyPI ROS wheels, before rclpy loads.
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.signals import SignalHandlerOptions
 
-ensure_ros_environment()
+from plant_sim.errors import PlantError
+from pnmpc_core.errors import PnmpcError
 
-import rclpy  # noqa: E402
-from rclpy.executors import ExternalShutdownException  # noqa: E402
-from rclpy.experimental import EventsExecutor  # noqa: E402
-from rclpy.signals import SignalHandlerOptions  # noqa: E402
-
-from plant_sim.errors import PlantError  # noqa: E402
-from pnmpc_core.errors import PnmpcError  # noqa: E402
-
-from .errors import SuiteError  # noqa: E402
-from .nodes import NODE_CLASSES  # noqa: E402
+from .errors import SuiteError
+from .nodes import NODE_CLASSES
 
 
 def main(argv: list[str] | None = None) -> int:

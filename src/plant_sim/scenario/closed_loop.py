@@ -15,16 +15,16 @@ from typing import Any
 import numpy as np
 
 from pnmpc_core.control_computer import ControlComputer
-from pnmpc_core.controller import ControllerSettings, Diagnostics, PnmpcController
+from pnmpc_core.controller import ControllerSettings, Diagnostics, PnmpcController, is_variant
 from pnmpc_core.model import RobotModel, initial_task_pose, task_kinematics
 from pnmpc_core.reference import make_reference
 
+from ..errors import PlantError
 from ..plant import Measurement, Plant, PlantSettings
 from ..runner import random_initial_velocity, run, zero_controller
 from .metrics import scenario_metrics
 
 CONTROLLERS = ("pnmpc", "pnmpc1", "nmpc", "passivity", "zero")
-
 
 
 @dataclass
@@ -58,6 +58,8 @@ def run_scenario(
     if controller == "zero":
         control = zero_controller(model.layout.n_v)
     else:
+        if not is_variant(controller):
+            raise PlantError(f"controller {controller!r}: must be one of {list(CONTROLLERS)}")
         settings = dataclasses.replace(controller_settings, variant=controller)
         ctl = PnmpcController(model, settings, reference)
         computer = ControlComputer(model, ctl)
@@ -86,7 +88,7 @@ def run_scenario(
     arrays["ee_velocity_reference"] = mud_r[:, pos]
     ws = model.create_workspace()
     ee_vel = np.empty_like(arrays["ee_position"])
-    for k, (q, v) in enumerate(zip(arrays["q"], arrays["v"])):
+    for k, (q, v) in enumerate(zip(arrays["q"], arrays["v"], strict=True)):
         task_kinematics(model, ws, q, v)
         ee_vel[k] = ws.mudot[pos]
     arrays["ee_velocity"] = ee_vel
@@ -97,8 +99,8 @@ def run_scenario(
         arrays["saturated"] = np.array([d.saturated for d in diags])
         arrays["iterations"] = np.array([d.iterations for d in diags])
         arrays["constraint_imposed"] = np.array([d.constraint_imposed for d in diags])
-        for k, vals in extra.items():
-            arrays[k] = np.asarray(vals)
+        for key, vals in extra.items():
+            arrays[key] = np.asarray(vals)
     metrics = scenario_metrics(arrays, controller=controller)
     metrics["wall_time_s"] = wall
     metrics["realtime_factor"] = float(arrays["t"][-1] / wall) if wall > 0 else None
