@@ -25,10 +25,12 @@ def run_tool(*args: str) -> None:
 @pytest.mark.parametrize(
     "args",
     [
-        pytest.param(("ruff", "check", *PATHS), id="ruff-check"),
-        pytest.param(("ruff", "format", "--check", *PATHS), id="ruff-format"),
+        pytest.param(("ruff", "check", "--no-cache", *PATHS), id="ruff-check"),
+        pytest.param(("ruff", "format", "--check", "--no-cache", *PATHS), id="ruff-format"),
         pytest.param(("mypy",), id="mypy"),  # on src/, as [tool.mypy] files says
     ],
 )
-def test_tool_passes(args: tuple[str, ...]) -> None:
+def test_tool_passes(args: tuple[str, ...], tmp_path: Path) -> None:
+    if args[0] == "mypy":
+        args = (*args, "--cache-dir", str(tmp_path / "mypy"))  # nothing written into the tree
     run_tool(*args)

@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import json
-import os
 import shutil
-import subprocess
 import sys
 from pathlib import Path
 
@@ -13,7 +11,7 @@ import numpy as np
 import pytest
 import yaml
 
-from conftest import CONFIG
+from conftest import CONFIG, domain
 from pnmpc_ros.start.script import main, params_file_values
 from pnmpc_ros.wiring import topology as topo
 
@@ -60,7 +58,7 @@ def test_params_file_values_resolve_a_node_section_over_the_wildcard(tmp_path) -
 
 
 @pytest.mark.dds
-def test_start_out_uses_the_configs_the_params_file_names_and_the_variant_the_nodes_ran(tmp_path) -> None:
+def test_start_out_uses_the_configs_the_params_file_names_and_the_variant_the_nodes_ran(tmp_path, procs) -> None:
     ctl = yaml.safe_load((CONFIG / "controller.yaml").read_text())
     ctl["variant"] = "passivity"
     ctl_file = tmp_path / "controller.yaml"
@@ -71,36 +69,9 @@ def test_start_out_uses_the_configs_the_params_file_names_and_the_variant_the_no
     params_file = tmp_path / "suite.yaml"
     params_file.write_text(yaml.safe_dump(params))
     out = tmp_path / "run"
-    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    domain = str(60 + os.getpid() % 20)
-    proc = subprocess.Popen(
-        [
-            PNMPC,
-            "start",
-            "--duration",
-            "0.1",
-            "--quiet",
-            "--domain-id",
-            domain,
-            "--localhost-only",
-            "--params-file",
-            str(params_file),
-            "--out",
-            str(out),
-        ],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        stdin=subprocess.DEVNULL,
-        env=env,
-    )
-    try:
-        _, err = proc.communicate(timeout=150)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    assert proc.returncode == 0, err
+    cmd = [PNMPC, "start", "--duration", "0.1", "--quiet", "--domain-id", str(domain(19)), "--localhost-only"]
+    run = procs.run([*cmd, "--params-file", str(params_file), "--out", str(out)], timeout=150)
+    assert run.returncode == 0, run.stderr
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["controller"] == "passivity"
     with np.load(out / "trajectory.npz") as z:
