@@ -18,6 +18,7 @@ from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import IO, Any
 
+import hypothesis
 import numpy as np
 import pinocchio as pin
 import pytest
@@ -28,6 +29,11 @@ from pnmpc_core.description import default_config_dir
 from pnmpc_core.model import RobotModel
 
 CONFIG = default_config_dir()
+
+# hypothesis keeps no example database: a test never writes into the tree, and a run is
+# reproducible from its seed (printed on failure) rather than from a local cache.
+hypothesis.settings.register_profile("pnmpc", database=None, deadline=None, print_blob=True)
+hypothesis.settings.load_profile("pnmpc")
 HELPERS = Path(__file__).resolve().parent / "helpers"
 
 
