@@ -145,18 +145,18 @@ def test_plant_in_lockstep_advances_only_on_the_command_for_its_current_sample(m
     pubs, clock = FakePublishers(), FakeClock()
     plant = PlantLogic(model.layout, _plant(model), TS, "lockstep", PlantLoopSettings(), pubs, now=clock)
     plant.step()
-    plant.on_command(_command(model, TS_NS))  # answers a sample that has not come yet
+    plant.on_command(_command(model, TS_NS))  # answers a sample that has not come yet: refused
     assert plant.k == 0
     assert pubs.stamps(topo.JOINT_STATES) == [0]
     bad = _command(model, 0)
     bad.effort[0] = float("nan")
     plant.on_command(bad)
     assert plant.k == 0
-    assert plant.counts["rejected"] == 1
+    assert plant.rejections.counts == {(topo.COMMAND.name, "future"): 1, (topo.COMMAND.name, "malformed"): 1}
     plant.on_command(_command(model, 0))
     assert plant.k == 1
     assert pubs.stamps(topo.JOINT_STATES) == [0, TS_NS]
-    assert plant.counts == {"received": 3, "rejected": 1, "late": 0, "steps": 1, "overruns": 0}
+    assert plant.counts == {"received": 3, "rejected": 2, "late": 0, "steps": 1, "overruns": 0, "safe_entries": 0}
 
 
 def test_plant_in_lockstep_resends_its_sample_when_nobody_answers(model: RobotModel) -> None:
@@ -242,12 +242,13 @@ def test_controller_picks_the_newest_reference_window_that_covers_its_horizon(mo
     ref = _reference(model, settings, ref_pubs)  # windows of 31 points, one every 10 samples
     win = {start: ref.window(start) for start in (0, 20 * TS_NS, 40 * TS_NS)}
     Np = settings.horizon
-    ctl.ref_store.put(win[0])
+    take_window = {t.name: h for t, h in ctl.handlers()}[topo.REFERENCE_TOPIC.name]
+    take_window(win[0])
     assert ctl.reference_for(12 * TS_NS).start_ns == 0
     assert ctl.reference_for((31 - Np - 1) * TS_NS).start_ns == 0  # the last sample window 0 covers
     assert ctl.reference_for((31 - Np) * TS_NS) is None  # its horizon runs past the window
-    ctl.ref_store.put(win[40 * TS_NS])  # stamped after the samples below: not theirs
-    ctl.ref_store.put(win[20 * TS_NS])
+    take_window(win[40 * TS_NS])  # stamped after the samples below: not theirs
+    take_window(win[20 * TS_NS])
     assert ctl.reference_for(24 * TS_NS).start_ns == 20 * TS_NS
     assert ctl.reference_for(12 * TS_NS).start_ns == 0
     assert ctl.reference_for(44 * TS_NS).start_ns == 40 * TS_NS

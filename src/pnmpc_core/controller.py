@@ -404,7 +404,11 @@ class PnmpcController:
         diag.V = float(0.5 * edot @ td.Lambda @ edot + 0.5 * e @ self.R @ e)
         du0 = np.zeros(n)
         if self._qp is not None:
-            du0, res, reason = self._solve(td, x0, edot, F_ff, tau0)
+            try:
+                du0, res, reason = self._solve(td, x0, edot, F_ff, tau0)
+            except (ArithmeticError, ValueError, RuntimeError, PnmpcError) as exc:  # the solver, not the state
+                res = QpResult(x=None, status="error", solved=False, iterations=0, solve_time_s=0.0)
+                reason = f"QP raised {type(exc).__name__}: {exc}"
             diag.status, diag.iterations, diag.solve_time_s = res.status, res.iterations, res.solve_time_s
             if reason:
                 diag.fallback, diag.fallback_reason = True, reason

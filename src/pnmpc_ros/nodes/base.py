@@ -16,8 +16,12 @@ sample has arrived.
 
 from __future__ import annotations
 
+import logging
+import math
+import time
 from collections import OrderedDict
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -40,8 +44,10 @@ from ..wiring import topology as topo
 from .parameters import COMMON, SCHEMAS, Param, ParameterError
 
 TICK_S = 0.05  # a step also runs this often (wall clock) when nothing arrives
+REJECTION_LOG_PERIOD_S = 1.0  # a rejection reason is logged at most this often, per topic
 RESEND_S = 0.2  # lockstep: re-send the current sample if no answer came (a late joiner)
 HISTORY = 64  # stamped messages kept per topic
+MAX_AHEAD_SAMPLES = 50  # a message stamped further ahead of the newest handled sample is refused
 
 
 class Publisher(Protocol):
@@ -54,21 +60,60 @@ PublisherFactory = Callable[[topo.Topic], Publisher]
 Logger = Any
 
 
+class Rejections:
+    """Messages refused at a node's boundary, counted per topic and reason (cFS's rejected-command
+    counters), and logged at most once a second per topic and reason, so that a flood of bad
+    messages cannot flood the log too."""
+
+    def __init__(self, log: Logger | None = None, now: Callable[[], float] = time.monotonic) -> None:
+        self.counts: dict[tuple[str, str], int] = {}
+        self.last: dict[tuple[str, str], str] = {}
+        self._logged_at: dict[tuple[str, str], float] = {}
+        self.log = log if log is not None else logging.getLogger("pnmpc")
+        self.now = now
+
+    def refuse(self, topic: str, reason: str, detail: str) -> None:
+        key = (topic, reason)
+        self.counts[key] = self.counts.get(key, 0) + 1
+        self.last[key] = detail
+        t = self.now()
+        if t - self._logged_at.get(key, -math.inf) >= REJECTION_LOG_PERIOD_S:
+            self._logged_at[key] = t
+            message = f"refused a message on {topic} ({reason}, {self.counts[key]} so far): {detail}"
+            self.log.warning(message)
+
+    @property
+    def total(self) -> int:
+        return sum(self.counts.values())
+
+    def values(self) -> list[tuple[str, object]]:
+        """The counts as diagnostics values: ``rejected /topic reason``."""
+        return [(f"rejected {t} {r}", n) for (t, r), n in sorted(self.counts.items())]
+
+
 class StampedStore:
-    """The latest messages of one topic by stamp; callbacks only put, steps only get."""
+    """The latest messages of one topic by stamp, each with what its parser made of it;
+    callbacks only put, steps only get."""
 
     def __init__(self) -> None:
         self._d: OrderedDict[int, Any] = OrderedDict()
+        self._parsed: dict[int, Any] = {}
         self.puts = 0  # every arrival, repeats included
 
-    def put(self, msg: Any) -> None:
+    def put(self, msg: Any, parsed: Any = None, ns: int | None = None) -> None:
         self.puts += 1
-        self._d[m.from_stamp(msg.header.stamp)] = msg
+        ns = m.from_stamp(msg.header.stamp) if ns is None else ns
+        self._d[ns] = msg
+        self._parsed[ns] = parsed
         while len(self._d) > HISTORY:
-            self._d.popitem(last=False)
+            old, _ = self._d.popitem(last=False)
+            self._parsed.pop(old, None)
 
     def get(self, ns: int) -> Any | None:
         return self._d.get(ns)
+
+    def parsed(self, ns: int) -> Any:
+        return self._parsed.get(ns)
 
     def newest(self) -> int | None:
         return next(reversed(self._d)) if self._d else None
@@ -76,12 +121,9 @@ class StampedStore:
     def stamps_newest_first(self) -> list[int]:
         return list(reversed(self._d))
 
-    def at_or_before(self, ns: int) -> Any | None:
-        """The newest message stamped ns or earlier."""
-        for k in reversed(self._d):
-            if k <= ns:
-                return self._d[k]
-        return None
+    def newest_at_or_before(self, ns: int) -> int | None:
+        """The stamp of the newest message stamped ns or earlier."""
+        return max((k for k in self._d if k <= ns), default=None)
 
 
 class SampleLogic:
@@ -90,26 +132,71 @@ class SampleLogic:
     Subclasses name their inputs in :meth:`handlers` and do their work in :meth:`step`.
     """
 
-    def __init__(self, layout: TaskLayout, mode: str, Ts_ns: int) -> None:
+    def __init__(self, layout: TaskLayout, mode: str, Ts_ns: int, max_ahead_samples: int = MAX_AHEAD_SAMPLES) -> None:
         self.layout = layout
         self.mode = mode
         self.Ts_ns = Ts_ns
+        self.max_ahead_ns = max_ahead_samples * Ts_ns
         self.done_ns = -1
         self._seen_puts = 0
         self._outputs: list[tuple[Publisher, Any]] = []
+        self.rejections = Rejections()
 
     def handlers(self) -> list[tuple[topo.Topic, Callable[[Any], None]]]:
         """The topics this logic takes, each with the function that takes a message of it."""
         return []
 
-    def stored(self, store: StampedStore) -> Callable[[Any], None]:
-        """A handler that stores the message, then runs the step."""
+    def guarded(self, topic: topo.Topic, take: Callable[[Any], None]) -> Callable[[Any], None]:
+        """``take``, made unable to end the node: a malformed message is refused and counted, and
+        an error in the node's own code is counted and logged, never raised into rclpy."""
+
+        def handler(msg: Any) -> None:
+            try:
+                take(msg)
+            except m.MessageError as exc:
+                self.rejections.refuse(topic.name, "malformed", str(exc))
+            except Exception as exc:  # the boundary: nothing a message holds may end the node
+                self.rejections.refuse(topic.name, "internal error", f"{type(exc).__name__}: {exc}")
+
+        return handler
+
+    def admit(self, topic: topo.Topic, store: StampedStore, msg: Any, ns: int, *, span_ns: int = 0) -> bool:
+        """The stamp rules every sample topic follows: not before the newest handled sample (a
+        message covering ``span_ns`` after its stamp may start before it), not further ahead of it
+        than ``max_ahead_samples``, and no second, different message for a stamp already held (a
+        repeat of the same message is a re-send, and is let through)."""
+        if ns < 0:
+            self.rejections.refuse(topic.name, "malformed", f"negative stamp {ns} ns")
+            return False
+        if self.done_ns >= 0 and ns + span_ns < self.done_ns:
+            detail = f"stamp {ns * 1e-9:.4f} s, handled up to {self.done_ns * 1e-9:.4f} s"
+            self.rejections.refuse(topic.name, "stale", detail)
+            return False
+        if self.done_ns >= 0 and ns > self.done_ns + self.max_ahead_ns:
+            self.rejections.refuse(
+                topic.name, "future", f"stamp {ns * 1e-9:.4f} s, more than {self.max_ahead_ns * 1e-9:g} s ahead"
+            )
+            return False
+        held = store.get(ns)
+        if held is not None and held is not msg and held != msg:
+            self.rejections.refuse(topic.name, "duplicate", f"a different message for stamp {ns * 1e-9:.4f} s")
+            return False
+        return True
+
+    def stored(
+        self, topic: topo.Topic, store: StampedStore, parse: Callable[[Any], Any] | None = None, span_ns: int = 0
+    ) -> Callable[[Any], None]:
+        """A guarded handler that checks the stamp and the content (``parse`` raises MessageError,
+        or returns what the step will use), stores the message, then runs the step."""
 
         def take(msg: Any) -> None:
-            store.put(msg)
-            self.step()
+            ns = m.from_stamp(msg.header.stamp)
+            parsed = parse(msg) if parse is not None else None
+            if self.admit(topic, store, msg, ns, span_ns=span_ns):
+                store.put(msg, parsed, ns)
+                self.step()
 
-        return take
+        return self.guarded(topic, take)
 
     def step(self) -> None:
         """Act on whatever sample is complete; does nothing when none is."""
@@ -168,19 +255,27 @@ class SampleLogic:
 class StateLogic(SampleLogic):
     """A node logic that takes the measured state, /joint_states and /base/odom."""
 
-    def __init__(self, layout: TaskLayout, mode: str, Ts_ns: int) -> None:
-        super().__init__(layout, mode, Ts_ns)
+    def __init__(self, layout: TaskLayout, mode: str, Ts_ns: int, max_ahead_samples: int = MAX_AHEAD_SAMPLES) -> None:
+        super().__init__(layout, mode, Ts_ns, max_ahead_samples)
         self.js, self.odom = StampedStore(), StampedStore()
 
     def handlers(self) -> list[tuple[topo.Topic, Callable[[Any], None]]]:
-        return [(topo.JOINT_STATES, self.stored(self.js)), (topo.BASE_ODOM, self.stored(self.odom))]
+        return [
+            (topo.JOINT_STATES, self.stored(topo.JOINT_STATES, self.js, partial(m.parse_joint_state, self.layout))),
+            (topo.BASE_ODOM, self.stored(topo.BASE_ODOM, self.odom, m.parse_odom)),
+        ]
+
+    def state(self, ns: int) -> tuple[np.ndarray, np.ndarray]:
+        """Pinocchio's (q, v) of a stored sample, from what the parsers made of its messages."""
+        (q_j, v_j), (q_b, v_b) = self.js.parsed(ns), self.odom.parsed(ns)
+        return np.concatenate([q_b, q_j]), np.concatenate([v_b, v_j])
 
     def next_state(self, *others: StampedStore) -> tuple[int, np.ndarray, np.ndarray] | None:
         """(stamp, q, v) of the newest unhandled sample whose inputs (and ``others``) are all in."""
         ns = self.newest_complete(self.js, self.odom, *others)
         if ns is None:
             return None
-        q, v = m.state_from_msgs(self.layout, self.js.get(ns), self.odom.get(ns))
+        q, v = self.state(ns)
         return ns, q, v
 
 
@@ -247,6 +342,8 @@ class SuiteNode(Node):
     def wire(self, logic: SampleLogic) -> None:
         """Subscribe the logic's handlers, each to its topic with the topology's QoS."""
         self.logic = logic
+        logic.rejections.log = self.get_logger()
+        logic.max_ahead_ns = self.params["max_ahead_samples"] * self.Ts_ns
         self._subscriptions: list[Subscription] = [
             self.create_subscription(message_class(t.type), t.name, handler, t.qos_for(self.mode))
             for t, handler in logic.handlers()

@@ -127,6 +127,14 @@ COMMON: tuple[Param, ...] = (
         "realtime mode: SCHED_FIFO priority of the node's threads, 1-99 (0: the normal scheduler)",
         check=_int_range(0, 99),
     ),
+    Param(
+        "max_ahead_samples",
+        int,
+        50,
+        "a message stamped more than this many samples after the newest sample the node has handled is "
+        "refused (as one stamped before it, or a second, different one for a stamp it holds)",
+        check=_int_range(1, 10_000),
+    ),
 )
 
 PLANT: tuple[Param, ...] = (
@@ -164,6 +172,28 @@ PLANT: tuple[Param, ...] = (
         str,
         "",
         "publish the first sample only once this node (the reference generator) subscribes to /clock",
+    ),
+    Param(
+        "command_timeout_samples",
+        int,
+        3,
+        "realtime: after this many ticks without a valid command for the sample, the plant enters SAFE "
+        "(rate damping within the limits, which cannot add energy)",
+        check=_int_range(1, 10_000),
+    ),
+    Param(
+        "command_resume_samples",
+        int,
+        3,
+        "realtime: the plant leaves SAFE after this many on-time valid commands in a row",
+        check=_int_range(1, 10_000),
+    ),
+    Param(
+        "stall_report_s",
+        float,
+        2.0,
+        "lockstep: report a stall (warning, /plant/diagnostics) when a sample waits this long for its command",
+        check=Check("a number in (0, 3600]", lambda v, _c: 0 < v <= 3600),
     ),
 )
 

@@ -24,11 +24,12 @@ from plant_sim.errors import PlantError
 from plant_sim.plant import Plant, load_plant_settings
 from pnmpc_core.errors import PnmpcError
 from pnmpc_core.model import TaskLayout
+from pnmpc_core.safety import SafeDampingSettings, safe_damping_torque
 
 from ..wiring import messages as m
 from ..wiring import topology as topo
 from ..wiring.graph import subscribed_by
-from .base import HISTORY, RESEND_S, TICK_S, Logger, Publisher, PublisherFactory, SampleLogic, SuiteNode
+from .base import HISTORY, RESEND_S, TICK_S, Logger, Publisher, PublisherFactory, Rejections, SampleLogic, SuiteNode
 
 
 @dataclass(frozen=True)
@@ -38,6 +39,9 @@ class PlantLoopSettings:
     duration_s: float = 0.0  # 0: never stop
     on_bad_command: str = "hold"  # or "safe": zero torque after a rejected command
     clock_every: int = 10
+    command_timeout_samples: int = 3  # realtime: this many ticks without a valid command: SAFE
+    command_resume_samples: int = 3  # and this many on-time valid commands in a row leave it
+    stall_report_s: float = 2.0  # lockstep: report a stall when a sample waits this long
 
 
 class PlantLogic(SampleLogic):
@@ -67,6 +71,8 @@ class PlantLogic(SampleLogic):
         self.ready = ready
         self.now = now
         self.log = log if log is not None else logging.getLogger(topo.PLANT)
+        self.rejections = Rejections(self.log, now)
+        self.plant_limits: np.ndarray = plant.tau_limits
         ratio = Ts / plant.timestep
         self.n_sub = round(ratio)
         if abs(ratio - self.n_sub) > 1e-9 or self.n_sub < 1:
@@ -82,9 +88,20 @@ class PlantLogic(SampleLogic):
         self._sent_wall: OrderedDict[int, float] = OrderedDict()  # sample stamp -> wall time it went out
         self.latencies_ms: deque[float] = deque(maxlen=100_000)
         self.k = 0  # sample index
-        self.counts = {"received": 0, "rejected": 0, "late": 0, "steps": 0, "overruns": 0}
+        self.counts = {"received": 0, "rejected": 0, "late": 0, "steps": 0, "overruns": 0, "safe_entries": 0}
         self.last_reject = ""
-        self.tau = np.zeros(layout.n_v)
+        self.tau = np.zeros(layout.n_v)  # the last valid command
+        self.used_ns = -1  # the stamp of the last valid command taken
+        # Realtime watchdog: SAFE after command_timeout_samples ticks without a valid command for
+        # the sample; the safe law (rate damping) cannot add energy. Left after
+        # command_resume_samples on-time valid commands in a row.
+        self.safe = False
+        self.safe_damping = SafeDampingSettings()
+        self._missing = 0
+        self._on_time = 0
+        self.stalled = False  # lockstep: a sample has waited stall_report_s for its command
+        self._sample_since = 0.0
+        self._sample_cache: tuple[int, list[tuple[Publisher, Any]]] | None = None
         self._sent_at = -1.0
         self.done = False
         self._ahead = False  # realtime: the next sample is integrated, waiting for its tick
@@ -100,13 +117,17 @@ class PlantLogic(SampleLogic):
         return [(topo.COMMAND, self.on_command)]
 
     def on_command(self, msg: JointState) -> None:
-        """Every arrival is kept to be validated and counted; then the loop moves if it can."""
-        self._pending.append(msg)
-        self._arrivals.append((m.from_stamp(msg.header.stamp), self.now()))
-        if self.mode == "lockstep":
-            self.step()
-        else:
-            self._integrate_ahead()
+        """Every arrival is kept to be validated and counted; then the loop moves if it can.
+        Nothing a message holds, and no error of the plant's, ends the node."""
+        try:
+            self._pending.append(msg)
+            self._arrivals.append((m.from_stamp(msg.header.stamp), self.now()))
+            if self.mode == "lockstep":
+                self.step()
+            else:
+                self._integrate_ahead()
+        except Exception as exc:  # the boundary: counted, logged, never raised into rclpy
+            self.rejections.refuse(topo.COMMAND.name, "internal error", f"{type(exc).__name__}: {exc}")
 
     def _sample_msgs(self) -> list[tuple[Publisher, Any]]:
         """The sensors of the current sample, as (publisher, message); the state topics first."""
@@ -132,8 +153,15 @@ class PlantLogic(SampleLogic):
         back to back: a reader still busy with the first finds the second waiting, instead of
         going to sleep between them (a wake-up is what costs here).
         """
-        msgs = self._sample_msgs() if msgs is None else msgs
+        if msgs is None:  # a re-sent sample goes out exactly as it first did
+            if self._sample_cache is not None and self._sample_cache[0] == self.ns:
+                msgs = self._sample_cache[1]
+            else:
+                msgs = self._sample_msgs()
+        self._sample_cache = (self.ns, msgs)
         now = self.now()
+        if self.done_ns != self.ns or self._sent_at < 0:
+            self._sample_since = now
         self._sent_wall.setdefault(self.ns, now if sampled_at is None else sampled_at)
         while len(self._sent_wall) > HISTORY:
             self._sent_wall.popitem(last=False)
@@ -153,21 +181,40 @@ class PlantLogic(SampleLogic):
         while self._pending:
             msg = self._pending.popleft()
             self.counts["received"] += 1
+            ns = m.from_stamp(msg.header.stamp)
             try:
                 tau = m.parse_command(self.layout, msg)
             except m.MessageError as exc:
-                self.counts["rejected"] += 1
-                self.last_reject = str(exc)
+                self._refuse("malformed", str(exc))
                 if self.settings.on_bad_command == "safe":
                     self.tau = np.zeros_like(self.tau)
                 continue
-            self.tau = tau
-            stamp = m.from_stamp(msg.header.stamp)
+            if ns > self.ns:
+                self._refuse("future", f"a command for {ns * 1e-9:.4f} s, the plant is at {self.ns * 1e-9:.4f} s")
+                continue
+            if ns < self.used_ns:
+                self._refuse("stale", f"a command for {ns * 1e-9:.4f} s after one for {self.used_ns * 1e-9:.4f} s")
+                continue
+            if ns == self.used_ns and not np.array_equal(tau, self.tau):
+                self._refuse("duplicate", f"a second, different command for {ns * 1e-9:.4f} s")
+                continue
+            self.tau, self.used_ns = tau, ns
+            stamp = ns
         return stamp
 
+    def _refuse(self, reason: str, detail: str) -> None:
+        self.counts["rejected"] += 1
+        self.last_reject = detail
+        self.rejections.refuse(topo.COMMAND.name, reason, detail)
+
     def _advance(self) -> bool:
-        """Integrate one sample under the held command; False if the plant diverged."""
-        self.plant.set_command(self.tau)
+        """Integrate one sample under the held command (in SAFE, the safe law); False if the
+        plant diverged."""
+        if self.safe:
+            v = self.plant.measure().v()
+            self.plant.set_command(safe_damping_torque(v, self.plant_limits, self.safe_damping))
+        else:
+            self.plant.set_command(self.tau)
         try:
             self.plant.step(self.n_sub)
         except PlantError as exc:
@@ -209,9 +256,23 @@ class PlantLogic(SampleLogic):
         if not self._started():
             return
         if self._take_command() == self.ns:
+            if self.stalled:
+                self.stalled = False
+                message = f"the command for t = {self.ns * 1e-9:.4f} s arrived; the loop runs again"
+                self.log.info(message)
             if self._advance():
                 self._publish_sample()
-        elif self.now() - self._sent_at > RESEND_S:
+            return
+        now = self.now()
+        if not self.stalled and now - self._sample_since > self.settings.stall_report_s:
+            self.stalled = True
+            message = (
+                f"stalled: no valid command for t = {self.ns * 1e-9:.4f} s for "
+                f"{self.settings.stall_report_s:g} s (lockstep waits for it)"
+            )
+            self.log.warning(message)
+            self.housekeeping()
+        if now - self._sent_at > RESEND_S:
             self._publish_sample()  # nobody answered: a subscriber may have joined late
 
     def _integrate_ahead(self) -> None:
@@ -222,8 +283,8 @@ class PlantLogic(SampleLogic):
         tick itself, as a sensor would sample it. The plant's own computation then stays off
         the loop's critical path.
         """
-        if self.done or self._ahead or self._sent_at < 0:
-            return
+        if self.done or self._ahead or self._sent_at < 0 or self.safe:
+            return  # in SAFE the tick takes the commands, to count them toward leaving it
         if self._take_command() == self.ns:
             self._ahead = self._advance()
             if self._ahead:
@@ -257,21 +318,44 @@ class PlantLogic(SampleLogic):
         """Realtime: at every tick of the wall clock, publish the next sample, whatever arrived."""
         if not self._started():
             return
-        if self._ahead:
+        if self._ahead:  # this sample's command came in time, and was integrated at once
             self._ahead = False
+            self._watch(on_time=True)
             self._publish_sample(tick, self._ahead_msgs)
             return
         if self.done:
             self._resend_final()
             return
-        if self._take_command() != self.ns:
+        on_time = self._take_command() == self.ns
+        if not on_time:
             self.counts["late"] += 1  # the command for this sample is not in: hold the last one
+        self._watch(on_time)
         if self._advance():
             self._publish_sample(tick)
 
+    def _watch(self, on_time: bool) -> None:
+        """The realtime watchdog: into SAFE after command_timeout_samples ticks without a valid
+        command for the sample, out after command_resume_samples on-time ones in a row; each
+        change goes out on /plant/diagnostics at once."""
+        if on_time:
+            self._missing, self._on_time = 0, self._on_time + 1
+        else:
+            self._missing, self._on_time = self._missing + 1, 0
+        if not self.safe and self._missing >= self.settings.command_timeout_samples:
+            self.safe = True
+            self.counts["safe_entries"] += 1
+            message = f"SAFE: no valid command for {self._missing} samples; rate damping until commands resume"
+            self.log.error(message)
+            self.housekeeping()
+        elif self.safe and self._on_time >= self.settings.command_resume_samples:
+            self.safe = False
+            message = f"commands resumed ({self._on_time} on time): leaving SAFE"
+            self.log.info(message)
+            self.housekeeping()
+
     def housekeeping(self) -> None:
         """/plant/diagnostics: commands received, rejected (and why), late; steps; latency."""
-        level = 1 if self.counts["rejected"] else 0
+        level = 2 if self.safe else 1 if (self.counts["rejected"] or self.stalled) else 0
         lat = np.asarray(self.latencies_ms) if self.latencies_ms else np.zeros(1)
         vals = [
             *self.counts.items(),
@@ -283,8 +367,12 @@ class PlantLogic(SampleLogic):
             ("latency_max_ms", float(lat.max())),
             ("latency_samples", len(self.latencies_ms)),
             ("mode", self.mode),
+            ("safe", self.safe),
+            ("stalled", self.stalled),
+            *self.rejections.values(),
         ]
-        self.p_diag.publish(m.diagnostics_msg(self.ns, topo.PLANT, level, "commands", vals))
+        message = "SAFE" if self.safe else "stalled" if self.stalled else "commands"
+        self.p_diag.publish(m.diagnostics_msg(self.ns, topo.PLANT, level, message, vals))
 
 
 class PlantSimulator(SuiteNode):
@@ -298,7 +386,14 @@ class PlantSimulator(SuiteNode):
         plant = Plant(self.model.description, settings, joint_order=self.layout.joint_names)
         q0, v0 = self.model.initial_state()
         plant.reset(q0, v0)
-        loop = PlantLoopSettings(p["duration_s"], p["on_bad_command"], p["clock_every"])
+        loop = PlantLoopSettings(
+            p["duration_s"],
+            p["on_bad_command"],
+            p["clock_every"],
+            p["command_timeout_samples"],
+            p["command_resume_samples"],
+            p["stall_report_s"],
+        )
         self.plant_logic = PlantLogic(
             self.layout, plant, self.Ts, self.mode, loop, self.pub, ready=self._readers_there, log=self.get_logger()
         )

@@ -11,16 +11,26 @@ from __future__ import annotations
 import dataclasses
 from collections import OrderedDict
 from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.parameter import Parameter
+from trajectory_msgs.msg import JointTrajectory
 
-from pnmpc_core.controller import ControllerSettings, GainSettings, PnmpcController, WeightSettings, even_blocking
+from pnmpc_core.controller import (
+    ControllerSettings,
+    ControlOutput,
+    GainSettings,
+    PnmpcController,
+    WeightSettings,
+    even_blocking,
+)
 from pnmpc_core.errors import PnmpcError
 from pnmpc_core.model import RobotModel, initial_task_pose
 from pnmpc_core.reference import make_reference
+from pnmpc_core.safety import SafeDampingSettings, safe_damping_torque
 
 from ..wiring import messages as m
 from ..wiring import topology as topo
@@ -103,6 +113,8 @@ class ControllerLogic(StateLogic):
         self.fallbacks = 0
         self.bias_held = 0  # realtime: samples whose y_m was not in, so the bias estimate was held
         self.reference_short = 0  # realtime: samples skipped because no reference window covered them
+        self.safe_commands = 0  # samples answered with the safe command (the controller failed)
+        self.last_safe_reason = ""
         self.p_cmd = pub(topo.COMMAND)
         self.p_diag = pub(topo.DIAGNOSTICS)
         self._new_weights: WeightSettings | None = None
@@ -110,11 +122,21 @@ class ControllerLogic(StateLogic):
         self._pos = self.layout.ee_position_slice(self.layout.arm_index(settings.reference.arm))
 
     def handlers(self) -> list[tuple[topo.Topic, Callable[[Any], None]]]:
+        lay = self.layout
         return [
             *super().handlers(),
-            (topo.MODEL_OUTPUT, self.stored(self.ym_store)),
-            (topo.REFERENCE_TOPIC, self.stored(self.ref_store)),
+            (topo.MODEL_OUTPUT, self.stored(topo.MODEL_OUTPUT, self.ym_store, partial(m.parse_task_vector, lay))),
+            (topo.REFERENCE_TOPIC, self.guarded(topo.REFERENCE_TOPIC, self._take_reference)),
         ]
+
+    def _take_reference(self, msg: JointTrajectory) -> None:
+        """A window is checked whole (coordinates, sizes, finite, one point per sample) on arrival;
+        it may start before the newest handled sample as long as it still covers it."""
+        arrays = m.parse_reference(self.layout, msg, self.Ts_ns)
+        ns = m.from_stamp(msg.header.stamp)
+        if self.admit(topo.REFERENCE_TOPIC, self.ref_store, msg, ns, span_ns=(len(arrays[0]) - 1) * self.Ts_ns):
+            self.ref_store.put(msg, arrays, ns)
+            self.step()
 
     def reference_for(self, ns: int) -> SampledReference | None:
         """The newest window that holds this sample's whole horizon, or None.
@@ -127,9 +149,7 @@ class ControllerLogic(StateLogic):
         if start is None:
             return None
         if start not in self._windows:
-            self._windows[start] = SampledReference(
-                start, self.Ts_ns, *m.parse_reference(self.layout, self.ref_store.get(start))
-            )
+            self._windows[start] = SampledReference(start, self.Ts_ns, *self.ref_store.parsed(start))
             while len(self._windows) > WINDOWS_KEPT:
                 self._windows.popitem(last=False)
         window = self._windows[start]
@@ -167,9 +187,17 @@ class ControllerLogic(StateLogic):
         if self._new_gains is not None:
             self.controller.set_gains(self._new_gains)
             self._new_gains = None
-        y_m = None if ym_msg is None else m.parse_task_vector(self.layout, ym_msg)
+        y_m = None if ym_msg is None else self.ym_store.parsed(ns)
         self.controller.reference = reference
-        out = self.controller.step(ns * 1e-9, q, v, y_m=y_m)
+        out: ControlOutput | None = None
+        try:
+            out = self.controller.step(ns * 1e-9, q, v, y_m=y_m)
+            unsafe = "" if self._admissible(out.tau) else "its torque is not finite or not within the limits"
+        except Exception as exc:  # whatever failed, the plant gets a command it can apply
+            unsafe = f"the controller failed: {type(exc).__name__}: {exc}"
+        if out is None or unsafe:
+            self._send_safe(ns, v, unsafe)
+            return
         # The command first, on its own: the plant is waiting for it, nobody is for the diagnostics.
         cmd = m.command_msg(self.layout, ns, out.tau)
         self.p_cmd.publish(cmd)
@@ -192,8 +220,38 @@ class ControllerLogic(StateLogic):
             ("bias_held", self.bias_held),
             ("reference_short", self.reference_short),
             ("variant", self.settings.variant),
+            ("safe_commands", self.safe_commands),
+            ("rejected", self.rejections.total),
+            *self.rejections.values(),
         ]
         diag = m.diagnostics_msg(ns, topo.CONTROLLER, 1 if dg.fallback else 0, dg.status, vals)
+        self.p_diag.publish(diag)
+        self._outputs = [(self.p_cmd, cmd), (self.p_diag, diag)]
+        self.done_ns = ns
+
+    def _admissible(self, tau: np.ndarray) -> bool:
+        lim = self.controller.model.torque_limits
+        return bool(tau.shape == lim.shape and np.all(np.isfinite(tau)) and np.all(np.abs(tau) <= lim))
+
+    def _send_safe(self, ns: int, v: np.ndarray, reason: str) -> None:
+        """The safe command (rate damping within the limits) for a sample the controller could
+        not answer, flagged in /diagnostics at level ERROR."""
+        tau = safe_damping_torque(v, self.controller.model.torque_limits, SafeDampingSettings())
+        cmd = m.command_msg(self.layout, ns, tau)
+        self.p_cmd.publish(cmd)
+        self.safe_commands += 1
+        self.last_safe_reason = reason
+        message = f"sample {ns * 1e-9:.4f} s: {reason}; sent the safe command"
+        self.rejections.log.error(message)
+        vals: list[tuple[str, object]] = [
+            ("fallback", True),
+            ("fallback_reason", reason),
+            ("safe_command", True),
+            ("safe_commands", self.safe_commands),
+            ("fallbacks", self.fallbacks),
+            ("variant", self.settings.variant),
+        ]
+        diag = m.diagnostics_msg(ns, topo.CONTROLLER, 2, "safe command", vals)
         self.p_diag.publish(diag)
         self._outputs = [(self.p_cmd, cmd), (self.p_diag, diag)]
         self.done_ns = ns

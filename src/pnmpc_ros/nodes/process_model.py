@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -37,7 +38,8 @@ class ProcessModelLogic(StateLogic):
         self.tau = np.zeros(self.layout.n_v)  # the last valid command
 
     def handlers(self) -> list[tuple[topo.Topic, Callable[[Any], None]]]:
-        return [*super().handlers(), (topo.COMMAND, self.stored(self.cmd))]
+        take = self.stored(topo.COMMAND, self.cmd, partial(m.parse_command, self.layout))
+        return [*super().handlers(), (topo.COMMAND, take)]
 
     def step(self) -> None:
         self._predict()
@@ -52,19 +54,18 @@ class ProcessModelLogic(StateLogic):
             for k in reversed(ready):
                 if self.cmd.get(k) is None:
                     return
-                self._publish_prediction(k, self.cmd.get(k))
+                self._publish_prediction(k, k)
             return
         k_ready = next((k for k in ready if self.cmd.get(k) is not None), None)
         if k_ready is not None:
-            self._publish_prediction(k_ready, self.cmd.get(k_ready))
+            self._publish_prediction(k_ready, k_ready)
 
-    def _publish_prediction(self, k: int, cmd: JointState | None) -> None:
-        q, v = m.state_from_msgs(self.layout, self.js.get(k), self.odom.get(k))
-        try:
-            tau = self.tau if cmd is None else m.parse_command(self.layout, cmd)
-        except m.MessageError:
-            tau = self.tau  # the plant rejects it too, and holds the last valid command
-        self.tau = tau
+    def _publish_prediction(self, k: int, cmd_ns: int | None) -> None:
+        """y_m(k + 1) under the command stamped ``cmd_ns`` (None: the last one, held)."""
+        q, v = self.state(k)
+        if cmd_ns is not None:
+            self.tau = self.cmd.parsed(cmd_ns)  # validated on arrival; the plant refuses what it refuses
+        tau = self.tau
         y_m = self.process.output(*self.process.predict(q, v, tau))
         n, ns = self.layout.n_task, k + self.Ts_ns
         msg = m.task_vector_msg(self.layout, ns, y_m[:n], y_m[n:])
@@ -85,8 +86,8 @@ class ProcessModelLogic(StateLogic):
             if self.mode == "lockstep":
                 return  # y_m(k) waits for the command of sample k - 1
             # Realtime: that command missed its deadline, so the plant held the newest one before.
-            self._publish_prediction(prev, self.cmd.at_or_before(prev - 1))
-        q, v = m.state_from_msgs(self.layout, self.js.get(ns), self.odom.get(ns))
+            self._publish_prediction(prev, self.cmd.newest_at_or_before(prev - 1))
+        q, v = self.state(ns)
         n = self.layout.n_task
         if ns in self.y_m:
             y_m, out = self.y_m[ns]

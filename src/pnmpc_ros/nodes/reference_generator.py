@@ -44,10 +44,20 @@ class ReferenceLogic(SampleLogic):
         self._sent: OrderedDict[int, JointTrajectory] = OrderedDict()  # the last windows, by start
 
     def handlers(self) -> list[tuple[topo.Topic, Callable[[Any], None]]]:
-        return [(topo.CLOCK_TOPIC, self.on_clock)]
+        return [(topo.CLOCK_TOPIC, self.guarded(topo.CLOCK_TOPIC, self.on_clock))]
 
     def on_clock(self, msg: Clock) -> None:
+        """Windows up to a block ahead of /clock. A negative stamp, or one further ahead of the
+        last than ``max_ahead_samples``, is refused: nothing a /clock holds makes this node do
+        more than a block's worth of windows at once."""
         ns = m.from_stamp(msg.clock)
+        if ns < 0:
+            self.rejections.refuse(topo.CLOCK_TOPIC.name, "malformed", f"negative stamp {ns} ns")
+            return
+        if self.last_clock >= 0 and ns > self.last_clock + self.max_ahead_ns:
+            detail = f"{ns * 1e-9:.4f} s, more than {self.max_ahead_ns * 1e-9:g} s after {self.last_clock * 1e-9:.4f} s"
+            self.rejections.refuse(topo.CLOCK_TOPIC.name, "future", detail)
+            return
         if ns == self.last_clock:
             # The plant re-sends a sample nobody answered (a late joiner): the window it needs
             # goes out again, as every node re-sends its outputs for a repeated sample.
@@ -58,7 +68,7 @@ class ReferenceLogic(SampleLogic):
         if ns < self.last_clock:  # time went back (a replay looped): start again from there
             self.next_start = ns - ns % (self.every * self.Ts_ns)
         elif self.last_clock >= 0:
-            self.gap = max(self.gap, ns - self.last_clock)
+            self.gap = max(self.gap, ns - self.last_clock)  # bounded by max_ahead_samples, above
         self.last_clock = ns
         self.step()
 
@@ -71,8 +81,10 @@ class ReferenceLogic(SampleLogic):
     def step(self) -> None:
         """Every window whose block starts within a block (and one /clock interval) of now."""
         block = self.every * self.Ts_ns
-        if self.next_start == 0 and self.last_clock > 0:  # joined late: the block now under way first
-            self.next_start = self.last_clock - self.last_clock % block
+        if self.last_clock < 0:
+            return
+        # Joined late, or /clock jumped: the block now under way first, never the blocks gone by.
+        self.next_start = max(self.next_start, self.last_clock - self.last_clock % block)
         while self.last_clock >= 0 and self.next_start <= self.last_clock + block + self.gap:
             msg = self.window(self.next_start)
             self.p_ref.publish(msg)

@@ -24,6 +24,11 @@ from pnmpc_core.model import TaskLayout
 from ..errors import SuiteError
 from .topology import BASE_COMMAND_NAMES, BASE_FRAME, WORLD_FRAME
 
+#: A reference window longer than this is refused (the generator sends a few dozen points).
+MAX_REFERENCE_POINTS = 10_000
+#: How far from 1 the norm of a measured orientation quaternion may be.
+QUATERNION_NORM_TOL = 1e-3
+
 
 def _f64(x: np.ndarray | Sequence[float]) -> array:
     """A float64 sequence as rclpy serialises it fastest (no per-element Python floats)."""
@@ -118,26 +123,57 @@ def odom_msg(ns: int, q_base: np.ndarray, v_base: np.ndarray) -> Odometry:
     return msg
 
 
-def state_from_msgs(layout: TaskLayout, js: JointState, odom: Odometry) -> tuple[np.ndarray, np.ndarray]:
-    """Pinocchio's (q, v) from the plant's joint states and base odometry."""
-    if list(js.name) != list(layout.joint_names):
-        index = {n: i for i, n in enumerate(js.name)}
-        missing = [n for n in layout.joint_names if n not in index]
+def parse_joint_state(layout: TaskLayout, js: JointState) -> tuple[np.ndarray, np.ndarray]:
+    """(q, v) of the joints in Pinocchio's order, whatever the order of the names; MessageError
+    for a frame, a name or a size that does not match the robot, or a value that is not finite."""
+    if js.header.frame_id != BASE_FRAME:
+        raise MessageError(f"joint states: frame {js.header.frame_id!r}, expected {BASE_FRAME!r}")
+    names = list(js.name)
+    if names != list(layout.joint_names):
+        if len(set(names)) != len(names):
+            raise MessageError("joint states: a joint is named twice")
+        unknown = sorted(set(names) - set(layout.joint_names))
+        if unknown:
+            raise MessageError(f"joint states: unknown joints {unknown[:3]}")
+        missing = [n for n in layout.joint_names if n not in set(names)]
         if missing:
-            raise MessageError(f"joint states lack {missing}")
+            raise MessageError(f"joint states lack {missing[:3]}")
+        index = {n: i for i, n in enumerate(names)}
         order = [index[n] for n in layout.joint_names]
     else:
-        order = list(range(len(layout.joint_names)))
-    pos, vel = np.asarray(js.position), np.asarray(js.velocity)
-    if len(pos) != len(js.name) or len(vel) != len(js.name):
+        order = list(range(len(names)))
+    if len(js.position) != len(names) or len(js.velocity) != len(names):
         raise MessageError("joint states: position and velocity must have one value per name")
+    pos, vel = np.asarray(js.position, dtype=float), np.asarray(js.velocity, dtype=float)
+    if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))):
+        raise MessageError("joint states: not finite")
+    return pos[order], vel[order]
+
+
+def parse_odom(odom: Odometry) -> tuple[np.ndarray, np.ndarray]:
+    """The base's pose [x y z qx qy qz qw] (world) and twist (base frame); MessageError for the
+    wrong frames, a value that is not finite, or an orientation that is not a unit quaternion."""
+    if odom.header.frame_id != WORLD_FRAME or odom.child_frame_id != BASE_FRAME:
+        raise MessageError(
+            f"odometry: frames {odom.header.frame_id!r} -> {odom.child_frame_id!r}, expected "
+            f"{WORLD_FRAME!r} -> {BASE_FRAME!r}"
+        )
     p, o = odom.pose.pose.position, odom.pose.pose.orientation
     lin, ang = odom.twist.twist.linear, odom.twist.twist.angular
-    q = np.concatenate([[p.x, p.y, p.z, o.x, o.y, o.z, o.w], pos[order]])
-    v = np.concatenate([[lin.x, lin.y, lin.z, ang.x, ang.y, ang.z], vel[order]])
+    q = np.array([p.x, p.y, p.z, o.x, o.y, o.z, o.w])
+    v = np.array([lin.x, lin.y, lin.z, ang.x, ang.y, ang.z])
     if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
-        raise MessageError("state is not finite")
+        raise MessageError("odometry: not finite")
+    if abs(float(np.linalg.norm(q[3:7])) - 1.0) > QUATERNION_NORM_TOL:
+        raise MessageError(f"odometry: orientation is not a unit quaternion (norm {np.linalg.norm(q[3:7]):.6g})")
     return q, v
+
+
+def state_from_msgs(layout: TaskLayout, js: JointState, odom: Odometry) -> tuple[np.ndarray, np.ndarray]:
+    """Pinocchio's (q, v) from the plant's joint states and base odometry."""
+    q_j, v_j = parse_joint_state(layout, js)
+    q_b, v_b = parse_odom(odom)
+    return np.concatenate([q_b, q_j]), np.concatenate([v_b, v_j])
 
 
 def pose_msg(ns: int, frame: str, position: np.ndarray, quat_xyzw: np.ndarray) -> PoseStamped:
@@ -232,15 +268,29 @@ def reference_stamps(msg: JointTrajectory) -> list[int]:
     return [t0 + p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec for p in msg.points]
 
 
-def parse_reference(layout: TaskLayout, msg: JointTrajectory) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def parse_reference(
+    layout: TaskLayout, msg: JointTrajectory, dt_ns: int | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(mu, mudot, mudd) of a reference window, one row per point; MessageError for the wrong
+    coordinates, sizes, spacing (one point every ``dt_ns``, when given) or non-finite values."""
     if list(msg.joint_names) != task_names(layout):
         raise MessageError("reference coordinates do not match this robot")
-    mu = np.array([p.positions for p in msg.points])
-    mud = np.array([p.velocities for p in msg.points])
-    mudd = np.array([p.accelerations for p in msg.points])
-    shape = (len(msg.points), layout.n_task)
-    if not msg.points or mu.shape != shape or mud.shape != shape or mudd.shape != shape:
+    n = len(msg.points)
+    if not 0 < n <= MAX_REFERENCE_POINTS:
+        raise MessageError(f"reference has {n} points (1 to {MAX_REFERENCE_POINTS})")
+    if any(len(p.positions) != layout.n_task or len(p.velocities) != layout.n_task for p in msg.points) or any(
+        len(p.accelerations) != layout.n_task for p in msg.points
+    ):
         raise MessageError("reference points have the wrong size")
+    mu = np.array([p.positions for p in msg.points], dtype=float)
+    mud = np.array([p.velocities for p in msg.points], dtype=float)
+    mudd = np.array([p.accelerations for p in msg.points], dtype=float)
+    if not (np.all(np.isfinite(mu)) and np.all(np.isfinite(mud)) and np.all(np.isfinite(mudd))):
+        raise MessageError("reference is not finite")
+    if dt_ns is not None:
+        t0 = from_stamp(msg.header.stamp)
+        if reference_stamps(msg) != [t0 + k * dt_ns for k in range(n)]:
+            raise MessageError(f"reference points are not one every {dt_ns * 1e-6:g} ms from the stamp")
     return mu, mud, mudd
 
 
