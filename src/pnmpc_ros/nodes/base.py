@@ -367,9 +367,13 @@ class SuiteNode(Node):
 
     def publish_status(self) -> None:
         """How many messages this node has published on each topic (so far, as of this message)."""
-        vals = [(f"published {name}", p.count) for name, p in self._counted.items()]
-        done = max(self.logic.done_ns, 0) if hasattr(self, "logic") else 0
-        self._p_status.publish(m.diagnostics_msg(done, self.get_name(), 0, "publication counts", vals))
+        vals: list[tuple[str, object]] = [(f"published {name}", p.count) for name, p in self._counted.items()]
+        done, level = 0, 0
+        if hasattr(self, "logic"):
+            done = max(self.logic.done_ns, 0)
+            vals += [("rejected", self.logic.rejections.total), *self.logic.rejections.values()]
+            level = 1 if self.logic.rejections.total else 0
+        self._p_status.publish(m.diagnostics_msg(done, self.get_name(), level, "publication counts", vals))
 
     def spin_timeout(self) -> float:
         """How long the spin loop may wait for work before calling :meth:`poll`."""

@@ -179,7 +179,7 @@ NODE_STATUS = Topic(
     EVERY_NODE,
     "1 Hz (wall), per node",
     RELIABLE,
-    "per node: how many messages it has published on each of its topics",
+    "per node: how many messages it has published on each of its topics, and refused on each (per reason)",
 )
 ROBOT_DESCRIPTION = Topic(
     "/robot_description",
