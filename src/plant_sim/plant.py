@@ -13,6 +13,7 @@ free-joint linear velocity, w x y z quaternion) stay inside.
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,17 +23,29 @@ import mujoco
 import numpy as np
 
 from pnmpc_core.description import BASE_LINK, RobotDescription
-from pnmpc_core.settings import SettingsValueError, load_settings
+from pnmpc_core.settings import check_range, load_settings
 from pnmpc_core.urdf import PAYLOAD_LINK, build_urdf
 
 from .errors import PlantError
 
 _CONTACT_BIT = 2  # geoms with this contype/conaffinity bit are the only ones that touch
 
+#: The bounds of the settings below (the command line's --payload-scale shares SCALE_MAX).
+TIMESTEP_MIN_S, TIMESTEP_MAX_S = 1e-6, 0.01
+SCALE_MAX = 100.0
+SEED_MAX = 2**63 - 1
+#: Sensor noise: the largest standard deviation of each unit.
+_NOISE_MAX = {"rad": math.pi, "m": 10.0, "rad/s": 100.0, "m/s": 100.0, "N": 1e4}
+_NOISE_UNITS = (("_rad_s", "rad/s"), ("_m_s", "m/s"), ("_rad", "rad"), ("_m", "m"), ("_n", "N"))
+
 
 @dataclass(frozen=True)
 class ContactSettings:
-    """The payload face the end effector of ``arm`` slides on (the paper's scenario)."""
+    """The payload face the end effector of ``arm`` slides on (the paper's scenario).
+
+    Sphere radius in (0, 1] m, friction coefficient in [0, 10], time constant in [1e-5, 1] s,
+    damping ratio in (0, 100].
+    """
 
     enabled: bool = True
     arm: str = "left"
@@ -42,19 +55,19 @@ class ContactSettings:
     dampratio: float = 1.0
 
     def __post_init__(self) -> None:
-        if not self.sphere_radius_m > 0:
-            raise SettingsValueError("sphere_radius_m", f"must be positive, got {self.sphere_radius_m}")
-        if self.friction < 0:
-            raise SettingsValueError("friction", f"must be >= 0, got {self.friction}")
-        if not self.timeconst_s > 0:
-            raise SettingsValueError("timeconst_s", f"must be positive, got {self.timeconst_s}")
-        if not self.dampratio > 0:
-            raise SettingsValueError("dampratio", f"must be positive, got {self.dampratio}")
+        check_range("sphere_radius_m", self.sphere_radius_m, 0.0, 1.0, lo_open=True, unit="m")
+        check_range("friction", self.friction, 0.0, 10.0)
+        check_range("timeconst_s", self.timeconst_s, 1e-5, 1.0, unit="s")
+        check_range("dampratio", self.dampratio, 0.0, 100.0, lo_open=True)
 
 
 @dataclass(frozen=True)
 class NoiseSettings:
-    """Standard deviations of white Gaussian sensor noise; 0 switches a sensor's noise off."""
+    """Standard deviations of white Gaussian sensor noise; 0 switches a sensor's noise off.
+
+    The seed in 0..2^63-1; standard deviations >= 0 and at most pi rad, 10 m, 100 rad/s or
+    m/s, 1e4 N.
+    """
 
     seed: int = 0
     joint_position_rad: float = 0.0
@@ -68,16 +81,19 @@ class NoiseSettings:
     contact_force_n: float = 0.0
 
     def __post_init__(self) -> None:
+        check_range("seed", self.seed, 0, SEED_MAX)
         for name in self.__dataclass_fields__:
-            if name != "seed" and getattr(self, name) < 0:
-                raise SettingsValueError(name, f"a standard deviation must be >= 0, got {getattr(self, name)}")
+            if name != "seed":
+                unit = next(u for suffix, u in _NOISE_UNITS if name.endswith(suffix))
+                check_range(name, getattr(self, name), 0.0, _NOISE_MAX[unit], unit=unit, what="a standard deviation")
 
 
 @dataclass(frozen=True)
 class PerturbationSettings:
     """Scale factors that make the plant differ from the nominal model.
 
-    ``link_mass`` scales a link's mass and its inertia together (same shape, denser).
+    ``link_mass`` scales a link's mass and its inertia together (same shape, denser). Every
+    factor in (0, 100].
     """
 
     payload_mass: float = 1.0
@@ -86,11 +102,9 @@ class PerturbationSettings:
 
     def __post_init__(self) -> None:
         for name in ("payload_mass", "payload_inertia"):
-            if not getattr(self, name) > 0:
-                raise SettingsValueError(name, f"a scale factor must be positive, got {getattr(self, name)}")
+            check_range(name, getattr(self, name), 0.0, SCALE_MAX, lo_open=True, what="a scale factor")
         for link, f in self.link_mass.items():
-            if not f > 0:
-                raise SettingsValueError(f"link_mass.{link}", f"a scale factor must be positive, got {f}")
+            check_range(f"link_mass.{link}", f, 0.0, SCALE_MAX, lo_open=True, what="a scale factor")
 
     @property
     def is_nominal(self) -> bool:
@@ -101,7 +115,10 @@ class PerturbationSettings:
 
 @dataclass(frozen=True)
 class PlantSettings:
-    """``config/plant.yaml``: the simulator's step, integrator, contact, noise, perturbation."""
+    """``config/plant.yaml``: the simulator's step, integrator, contact, noise, perturbation.
+
+    The step in [1e-6, 0.01] s; the nested settings state their own bounds.
+    """
 
     timestep_s: float = 0.0005
     integrator: Literal["RK4", "implicitfast", "Euler"] = "RK4"
@@ -110,8 +127,7 @@ class PlantSettings:
     perturbation: PerturbationSettings = field(default_factory=PerturbationSettings)
 
     def __post_init__(self) -> None:
-        if not 0 < self.timestep_s <= 0.01:
-            raise SettingsValueError("timestep_s", f"must be in (0, 0.01] s, got {self.timestep_s}")
+        check_range("timestep_s", self.timestep_s, TIMESTEP_MIN_S, TIMESTEP_MAX_S, unit="s")
 
 
 def load_plant_settings(path: str | Path) -> PlantSettings:

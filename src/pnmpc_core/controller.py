@@ -43,11 +43,25 @@ from .model import RobotModel, task_error
 from .process_model import bias
 from .qp import INF, QpResult, SolverSettings, make_solver
 from .reference import Reference, ReferenceSettings
-from .settings import SettingsValueError, load_settings
+from .settings import SettingsValueError, check_range, load_settings
 from .task_space import TaskDynamics, task_dynamics
 
 Variant = Literal["pnmpc", "pnmpc1", "nmpc", "passivity"]
 VARIANTS: tuple[str, ...] = ("pnmpc", "pnmpc1", "nmpc", "passivity")
+
+#: The bounds of the settings below, shared with the command line and the node parameters.
+HORIZON_MAX = 200  # samples: 0.4 s at 500 Hz, a 200 x 200 block of QP per input block
+SAMPLE_TIME_MIN_S = 1e-4
+SAMPLE_TIME_MAX_S = 0.1
+DEADLINE_MAX_S = 1.0
+OMEGA_MAX_RAD_S = 1e4
+ZETA_MAX = 100.0
+NULL_SPACE_DAMPING_MAX = 1e4
+WEIGHT_MAX = 1e6
+INPUT_WEIGHT_MIN = 1e-12
+PASSIVITY_INDEX_MAX = 1e6
+CUTS_MAX = 64
+FILTER_TIME_CONSTANT_MAX_S = 10.0
 
 
 def is_variant(name: str) -> TypeGuard[Variant]:
@@ -57,16 +71,21 @@ def is_variant(name: str) -> TypeGuard[Variant]:
 
 @dataclass(frozen=True)
 class GainSettings:
-    """The terminal law F_s: R = omega^2 Lambda0, K_d = 2 zeta omega Lambda0; tau_0 = -k_N M nu."""
+    """The terminal law F_s: R = omega^2 Lambda0, K_d = 2 zeta omega Lambda0; tau_0 = -k_N M nu.
+
+    omega in (0, 1e4] rad/s, zeta in (0, 100], null_space_damping k_N in (0, 1e4] 1/s.
+    """
 
     omega: float = 20.0
     zeta: float = 1.0
     null_space_damping: float = 20.0
 
     def __post_init__(self) -> None:
-        for name in ("omega", "zeta", "null_space_damping"):
-            if not getattr(self, name) > 0:
-                raise SettingsValueError(name, f"must be positive, got {getattr(self, name)}")
+        check_range("omega", self.omega, 0.0, OMEGA_MAX_RAD_S, lo_open=True, unit="rad/s")
+        check_range("zeta", self.zeta, 0.0, ZETA_MAX, lo_open=True)
+        check_range(
+            "null_space_damping", self.null_space_damping, 0.0, NULL_SPACE_DAMPING_MAX, lo_open=True, unit="1/s"
+        )
 
 
 @dataclass(frozen=True)
@@ -75,6 +94,7 @@ class WeightSettings:
 
     K = blockdiag(position * R, velocity * Lambda0) on [e; edot]; W = input * Lambda0^-1 on du.
     Expressed so, every term is an energy and no axis needs its own unit conversion.
+    position and velocity in [0, 1e6]; input in [1e-12, 1e6] (W > 0 keeps the QP strictly convex).
     """
 
     position: float = 1.0
@@ -82,49 +102,51 @@ class WeightSettings:
     input: float = 1e-4
 
     def __post_init__(self) -> None:
-        for name in ("position", "velocity"):
-            if getattr(self, name) < 0:
-                raise SettingsValueError(name, f"must be >= 0, got {getattr(self, name)}")
-        if not self.input > 0:
-            raise SettingsValueError(
-                "input", f"must be positive (W > 0 keeps the QP strictly convex), got {self.input}"
-            )
+        check_range("position", self.position, 0.0, WEIGHT_MAX)
+        check_range("velocity", self.velocity, 0.0, WEIGHT_MAX)
+        check_range("input", self.input, INPUT_WEIGHT_MIN, WEIGHT_MAX, why="W > 0 keeps the QP strictly convex")
 
 
 @dataclass(frozen=True)
 class PassivitySettings:
-    """Eq 15 on the first move: w^T z <= -rho z^T z - nu_p w^T w."""
+    """Eq 15 on the first move: w^T z <= -rho z^T z - nu_p w^T w.
+
+    rho and nu_p in [0, 1e6] with 4 rho nu_p <= 1; 1-64 cuts.
+    """
 
     rho: float = 0.0
     nu_p: float = 0.0
     cuts: int = 4  # supporting-plane cuts for nu_p > 0 (the ball is approximated from outside)
 
     def __post_init__(self) -> None:
-        if self.rho < 0 or self.nu_p < 0:
-            raise SettingsValueError("rho" if self.rho < 0 else "nu_p", "passivity indices must be >= 0")
+        check_range("rho", self.rho, 0.0, PASSIVITY_INDEX_MAX, what="a passivity index")
+        check_range("nu_p", self.nu_p, 0.0, PASSIVITY_INDEX_MAX, what="a passivity index")
         if 4.0 * self.rho * self.nu_p > 1.0:
             raise SettingsValueError(
                 "nu_p", f"4 rho nu_p = {4 * self.rho * self.nu_p:.3g} > 1: the constraint is empty"
             )
-        if self.cuts < 1:
-            raise SettingsValueError("cuts", f"must be >= 1, got {self.cuts}")
+        check_range("cuts", self.cuts, 1, CUTS_MAX)
 
 
 @dataclass(frozen=True)
 class BiasSettings:
-    """Bias correction: a_b = low-pass of d_mudot / Ts (d = y - y_m, eq 12)."""
+    """Bias correction: a_b = low-pass of d_mudot / Ts (d = y - y_m, eq 12); the filter's time
+    constant in [0, 10] s (0: no filter)."""
 
     enabled: bool = True
     filter_time_constant_s: float = 0.01
 
     def __post_init__(self) -> None:
-        if self.filter_time_constant_s < 0:
-            raise SettingsValueError("filter_time_constant_s", "must be >= 0")
+        check_range("filter_time_constant_s", self.filter_time_constant_s, 0.0, FILTER_TIME_CONSTANT_MAX_S, unit="s")
 
 
 @dataclass(frozen=True)
 class ControllerSettings:
-    """``config/controller.yaml``."""
+    """``config/controller.yaml``.
+
+    sample_time_s in [1e-4, 0.1] s; horizon 1-200 samples, in blocks of >= 1 that sum to it;
+    deadline_s in [0, 1] s (0: no check). The nested settings state their own bounds.
+    """
 
     variant: Variant = "pnmpc"
     sample_time_s: float = 0.002
@@ -140,16 +162,13 @@ class ControllerSettings:
     reference: ReferenceSettings = field(default_factory=ReferenceSettings)
 
     def __post_init__(self) -> None:
-        if not 0 < self.sample_time_s <= 0.1:
-            raise SettingsValueError("sample_time_s", f"must be in (0, 0.1] s, got {self.sample_time_s}")
-        if self.horizon < 1:
-            raise SettingsValueError("horizon", f"must be >= 1, got {self.horizon}")
+        check_range("sample_time_s", self.sample_time_s, SAMPLE_TIME_MIN_S, SAMPLE_TIME_MAX_S, unit="s")
+        check_range("horizon", self.horizon, 1, HORIZON_MAX, unit="samples")
         if any(b < 1 for b in self.blocking) or sum(self.blocking) != self.horizon:
             raise SettingsValueError(
                 "blocking", f"block lengths {list(self.blocking)} must be >= 1 and sum to horizon = {self.horizon}"
             )
-        if self.deadline_s < 0:
-            raise SettingsValueError("deadline_s", f"must be >= 0, got {self.deadline_s}")
+        check_range("deadline_s", self.deadline_s, 0.0, DEADLINE_MAX_S, unit="s")
 
 
 def load_controller_settings(path: str | Path) -> ControllerSettings:

@@ -19,14 +19,19 @@ import numpy as np
 import scipy.sparse as sp
 
 from .errors import PnmpcError
-from .settings import SettingsValueError
+from .settings import check_range
 
 INF = 1e30  # OSQP's and DAQP's "no bound"
+EPS_MIN, EPS_MAX = 1e-12, 0.1  # solver tolerances
+ITERATIONS_MAX = 1_000_000
 
 
 @dataclass(frozen=True)
 class SolverSettings:
-    """QP solver choice and tolerances (chosen by measurement: docs/performance.md)."""
+    """QP solver choice and tolerances (chosen by measurement: docs/performance.md).
+
+    eps_abs and eps_rel in [1e-12, 0.1]; max_iter 1-1e6; check_termination 1-1e6.
+    """
 
     backend: Literal["daqp", "osqp"] = "daqp"
     eps_abs: float = 1e-6
@@ -36,13 +41,10 @@ class SolverSettings:
     check_termination: int = 5
 
     def __post_init__(self) -> None:
-        for name in ("eps_abs", "eps_rel"):
-            if not 0 < getattr(self, name) < 1:
-                raise SettingsValueError(name, f"must be in (0, 1), got {getattr(self, name)}")
-        if self.max_iter < 1:
-            raise SettingsValueError("max_iter", f"must be >= 1, got {self.max_iter}")
-        if self.check_termination < 1:
-            raise SettingsValueError("check_termination", f"must be >= 1, got {self.check_termination}")
+        check_range("eps_abs", self.eps_abs, EPS_MIN, EPS_MAX)
+        check_range("eps_rel", self.eps_rel, EPS_MIN, EPS_MAX)
+        check_range("max_iter", self.max_iter, 1, ITERATIONS_MAX)
+        check_range("check_termination", self.check_termination, 1, ITERATIONS_MAX)
 
 
 @dataclass

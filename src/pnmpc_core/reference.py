@@ -14,7 +14,7 @@ import numpy as np
 
 from .errors import PnmpcError
 from .model import TaskLayout
-from .settings import SettingsValueError
+from .settings import check_each, check_range
 
 
 class Reference(Protocol):
@@ -25,7 +25,11 @@ class Reference(Protocol):
 
 @dataclass(frozen=True)
 class Eq23Parameters:
-    """The paper's eq 23: [x0, y0, z0, wn, wp, phi0, a] = [0.4, 0.25, 0.5, 2, 12, 1.6, 0.02]."""
+    """The paper's eq 23: [x0, y0, z0, wn, wp, phi0, a] = [0.4, 0.25, 0.5, 2, 12, 1.6, 0.02].
+
+    Centre within +-100 m, frequencies within +-1e3 rad/s, phase within +-4 pi rad, amplitude
+    within +-10 m.
+    """
 
     x0: float = 0.4
     y0: float = 0.25
@@ -35,10 +39,21 @@ class Eq23Parameters:
     phi0: float = 1.6
     a: float = 0.02
 
+    def __post_init__(self) -> None:
+        for name in ("x0", "y0", "z0"):
+            check_range(name, getattr(self, name), -100.0, 100.0, unit="m")
+        for name in ("wn", "wp"):
+            check_range(name, getattr(self, name), -1e3, 1e3, unit="rad/s")
+        check_range("phi0", self.phi0, -4.0 * np.pi, 4.0 * np.pi, unit="rad (4 pi)")
+        check_range("a", self.a, -10.0, 10.0, unit="m")
+
 
 @dataclass(frozen=True)
 class ReferenceSettings:
-    """Which reference the tracked arm follows; everything else holds its initial pose."""
+    """Which reference the tracked arm follows; everything else holds its initial pose.
+
+    The step's offset within +-10 m per axis, its time in [0, 86400] s (a day).
+    """
 
     kind: Literal["eq23", "hold", "step"] = "eq23"
     arm: str = "left"
@@ -47,8 +62,8 @@ class ReferenceSettings:
     step_time_s: float = 0.5
 
     def __post_init__(self) -> None:
-        if self.step_time_s < 0:
-            raise SettingsValueError("step_time_s", f"must be >= 0, got {self.step_time_s}")
+        check_each("step_offset_m", self.step_offset_m, 10.0, unit="m")
+        check_range("step_time_s", self.step_time_s, 0.0, 86400.0, unit="s")
 
 
 class _HoldBase:
