@@ -23,8 +23,8 @@ from sensor_msgs.msg import JointState
 from plant_sim.errors import PlantError
 from plant_sim.plant import Plant, load_plant_settings
 from pnmpc_core.errors import PnmpcError
-from pnmpc_core.model import TaskLayout
-from pnmpc_core.safety import SafeDampingSettings, safe_damping_torque
+from pnmpc_core.model import TaskLayout, mass_matrix
+from pnmpc_core.safety import safe_damping_torque
 
 from ..wiring import messages as m
 from ..wiring import topology as topo
@@ -63,6 +63,7 @@ class PlantLogic(SampleLogic):
         ready: Callable[[], bool] = lambda: True,
         now: Callable[[], float] = time.monotonic,
         log: Logger | None = None,
+        inertia: Callable[[np.ndarray], np.ndarray] | None = None,
     ) -> None:
         super().__init__(layout, mode, m.stamp_ns(Ts))
         self.plant = plant
@@ -96,7 +97,7 @@ class PlantLogic(SampleLogic):
         # the sample; the safe law (rate damping) cannot add energy. Left after
         # command_resume_samples on-time valid commands in a row.
         self.safe = False
-        self.safe_damping = SafeDampingSettings()
+        self.inertia = inertia  # M(q) for the safe law; without it SAFE applies zero torque
         self._missing = 0
         self._on_time = 0
         self.stalled = False  # lockstep: a sample has waited stall_report_s for its command
@@ -211,8 +212,12 @@ class PlantLogic(SampleLogic):
         """Integrate one sample under the held command (in SAFE, the safe law); False if the
         plant diverged."""
         if self.safe:
-            v = self.plant.measure().v()
-            self.plant.set_command(safe_damping_torque(v, self.plant_limits, self.safe_damping))
+            meas = self.plant.measure()
+            if self.inertia is None:
+                self.plant.set_command(np.zeros_like(self.tau))
+            else:
+                q, v = meas.q(), meas.v()
+                self.plant.set_command(safe_damping_torque(self.inertia(q), v, self.plant_limits))
         else:
             self.plant.set_command(self.tau)
         try:
@@ -394,8 +399,17 @@ class PlantSimulator(SuiteNode):
             p["command_resume_samples"],
             p["stall_report_s"],
         )
+        ws = self.model.create_workspace()
         self.plant_logic = PlantLogic(
-            self.layout, plant, self.Ts, self.mode, loop, self.pub, ready=self._readers_there, log=self.get_logger()
+            self.layout,
+            plant,
+            self.Ts,
+            self.mode,
+            loop,
+            self.pub,
+            ready=self._readers_there,
+            log=self.get_logger(),
+            inertia=lambda q: mass_matrix(self.model, ws, q),
         )
         self.wire(self.plant_logic)
         if self.mode == "lockstep":

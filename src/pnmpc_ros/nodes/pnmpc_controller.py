@@ -28,9 +28,9 @@ from pnmpc_core.controller import (
     even_blocking,
 )
 from pnmpc_core.errors import PnmpcError
-from pnmpc_core.model import RobotModel, initial_task_pose
+from pnmpc_core.model import RobotModel, initial_task_pose, mass_matrix
 from pnmpc_core.reference import make_reference
-from pnmpc_core.safety import SafeDampingSettings, safe_damping_torque
+from pnmpc_core.safety import safe_damping_torque
 
 from ..wiring import messages as m
 from ..wiring import topology as topo
@@ -114,6 +114,7 @@ class ControllerLogic(StateLogic):
         self.bias_held = 0  # realtime: samples whose y_m was not in, so the bias estimate was held
         self.reference_short = 0  # realtime: samples skipped because no reference window covered them
         self.safe_commands = 0  # samples answered with the safe command (the controller failed)
+        self._safe_ws = model.create_workspace()
         self.last_safe_reason = ""
         self.p_cmd = pub(topo.COMMAND)
         self.p_diag = pub(topo.DIAGNOSTICS)
@@ -196,7 +197,7 @@ class ControllerLogic(StateLogic):
         except Exception as exc:  # whatever failed, the plant gets a command it can apply
             unsafe = f"the controller failed: {type(exc).__name__}: {exc}"
         if out is None or unsafe:
-            self._send_safe(ns, v, unsafe)
+            self._send_safe(ns, q, v, unsafe)
             return
         # The command first, on its own: the plant is waiting for it, nobody is for the diagnostics.
         cmd = m.command_msg(self.layout, ns, out.tau)
@@ -233,10 +234,15 @@ class ControllerLogic(StateLogic):
         lim = self.controller.model.torque_limits
         return bool(tau.shape == lim.shape and np.all(np.isfinite(tau)) and np.all(np.abs(tau) <= lim))
 
-    def _send_safe(self, ns: int, v: np.ndarray, reason: str) -> None:
+    def _send_safe(self, ns: int, q: np.ndarray, v: np.ndarray, reason: str) -> None:
         """The safe command (rate damping within the limits) for a sample the controller could
         not answer, flagged in /diagnostics at level ERROR."""
-        tau = safe_damping_torque(v, self.controller.model.torque_limits, SafeDampingSettings())
+        model = self.controller.model
+        try:
+            M = mass_matrix(model, self._safe_ws, q)
+        except Exception:  # q itself is the trouble: no damping, but no push either
+            M = np.full((model.layout.n_v, model.layout.n_v), np.nan)
+        tau = safe_damping_torque(M, v, model.torque_limits)
         cmd = m.command_msg(self.layout, ns, tau)
         self.p_cmd.publish(cmd)
         self.safe_commands += 1

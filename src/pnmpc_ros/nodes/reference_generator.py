@@ -58,6 +58,12 @@ class ReferenceLogic(SampleLogic):
             detail = f"{ns * 1e-9:.4f} s, more than {self.max_ahead_ns * 1e-9:g} s after {self.last_clock * 1e-9:.4f} s"
             self.rejections.refuse(topo.CLOCK_TOPIC.name, "future", detail)
             return
+        if ns < self.last_clock:
+            # Time does not go back: a stale /clock is refused. (A bag replayed with --loop restarts
+            # its time: restart the reference generator with it.)
+            detail = f"{ns * 1e-9:.4f} s after {self.last_clock * 1e-9:.4f} s"
+            self.rejections.refuse(topo.CLOCK_TOPIC.name, "stale", detail)
+            return
         if ns == self.last_clock:
             # The plant re-sends a sample nobody answered (a late joiner): the window it needs
             # goes out again, as every node re-sends its outputs for a repeated sample.
@@ -65,9 +71,7 @@ class ReferenceLogic(SampleLogic):
             if start in self._sent:
                 self.p_ref.publish(self._sent[start])
             return
-        if ns < self.last_clock:  # time went back (a replay looped): start again from there
-            self.next_start = ns - ns % (self.every * self.Ts_ns)
-        elif self.last_clock >= 0:
+        if self.last_clock >= 0:
             self.gap = max(self.gap, ns - self.last_clock)  # bounded by max_ahead_samples, above
         self.last_clock = ns
         self.step()
