@@ -58,7 +58,6 @@ OMEGA_MAX_RAD_S = 1e4
 ZETA_MAX = 100.0
 NULL_SPACE_DAMPING_MAX = 1e4
 WEIGHT_MAX = 1e6
-INPUT_WEIGHT_MIN = 1e-12
 PASSIVITY_INDEX_MAX = 1e6
 CUTS_MAX = 64
 FILTER_TIME_CONSTANT_MAX_S = 10.0
@@ -94,7 +93,7 @@ class WeightSettings:
 
     K = blockdiag(position * R, velocity * Lambda0) on [e; edot]; W = input * Lambda0^-1 on du.
     Expressed so, every term is an energy and no axis needs its own unit conversion.
-    position and velocity in [0, 1e6]; input in [1e-12, 1e6] (W > 0 keeps the QP strictly convex).
+    position and velocity in [0, 1e6]; input in (0, 1e6] (W > 0 keeps the QP strictly convex).
     """
 
     position: float = 1.0
@@ -104,7 +103,7 @@ class WeightSettings:
     def __post_init__(self) -> None:
         check_range("position", self.position, 0.0, WEIGHT_MAX)
         check_range("velocity", self.velocity, 0.0, WEIGHT_MAX)
-        check_range("input", self.input, INPUT_WEIGHT_MIN, WEIGHT_MAX, why="W > 0 keeps the QP strictly convex")
+        check_range("input", self.input, 0.0, WEIGHT_MAX, lo_open=True, why="W > 0 keeps the QP strictly convex")
 
 
 @dataclass(frozen=True)

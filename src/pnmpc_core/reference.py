@@ -14,7 +14,7 @@ import numpy as np
 
 from .errors import PnmpcError
 from .model import TaskLayout
-from .settings import check_each, check_range
+from .settings import DAY_S, check_each, check_range
 
 
 class Reference(Protocol):
@@ -63,7 +63,7 @@ class ReferenceSettings:
 
     def __post_init__(self) -> None:
         check_each("step_offset_m", self.step_offset_m, 10.0, unit="m")
-        check_range("step_time_s", self.step_time_s, 0.0, 86400.0, unit="s")
+        check_range("step_time_s", self.step_time_s, 0.0, DAY_S, unit="s")
 
 
 class _HoldBase:

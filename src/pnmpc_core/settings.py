@@ -64,6 +64,9 @@ class SettingsValueError(ValueError):
 
 # ---- bounds: one wording for every number a setting may take ---------------------------------
 
+#: The longest simulated time any setting or command-line option may ask for: a day.
+DAY_S = 86400.0
+
 
 def bound_text(x: float) -> str:
     """A bound as the messages and docstrings write it: 200, 0.002, 1e-12, 1e6."""
@@ -540,15 +543,19 @@ def _one_line(text: str | None) -> str:
     return " ".join((text or "").split())
 
 
-def _yaml_error(source: str, text: str, exc: yaml.YAMLError) -> PnmpcError:
+def _yaml_error(source: str, text: str, exc: yaml.YAMLError, key: str | None) -> PnmpcError:
+    """One line for a parser's error; ``key`` is where composing had got to (if anywhere)."""
     if isinstance(exc, yaml.MarkedYAMLError):
         mark = exc.problem_mark or exc.context_mark
+        line = f"line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        if "maximum nesting depth" in (exc.problem or ""):  # libyaml's own bound (1000) on flow nesting
+            return PnmpcError(f"{source}: {key or 'top level'}: {line}: nested deeper than {MAX_DEPTH} levels")
         what = "; ".join(_one_line(t) for t in (exc.problem, exc.context) if t)
-        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
-        return PnmpcError(f"{source}: not valid YAML: {what}{where}")
+        where = "; ".join(t for t in (line, f"in {key}" if key else "") if t)
+        return PnmpcError(f"{source}: not valid YAML: {what}{f' ({where})' if where else ''}")
     if isinstance(exc, yaml.reader.ReaderError):
-        line = text.count("\n", 0, int(exc.position)) + 1
-        return PnmpcError(f"{source}: not valid YAML: {_one_line(str(exc.reason))} (line {line})")
+        at = text.count("\n", 0, int(exc.position)) + 1
+        return PnmpcError(f"{source}: not valid YAML: {_one_line(str(exc.reason))} (line {at})")
     return PnmpcError(f"{source}: not valid YAML: {_one_line(str(exc))}")
 
 
@@ -570,7 +577,7 @@ def parse_yaml(text: str, source: str, *, aliases: bool = True) -> Any:
         node = composer.document()
         return None if node is None else _Constructor(composer).construct_document(node)
     except yaml.YAMLError as exc:
-        raise _yaml_error(source, text, exc) from None
+        raise _yaml_error(source, text, exc, composer.key() if composer.path else None) from None
     except RecursionError:  # not reached within MAX_DEPTH; a last line of defence
         raise PnmpcError(f"{source}: nested too deeply to read") from None
     finally:

@@ -13,18 +13,20 @@ from .errors import SuiteError
 
 
 def number(
-    kind: type[int] | type[float], minimum: float, *, strict: bool, message: str
+    kind: type[int] | type[float], minimum: float, *, strict: bool, message: str, maximum: float | None = None
 ) -> Callable[[str], float | int]:
-    """An argparse type: a finite int or float, >= (or > when strict) minimum."""
+    """An argparse type: a finite int or float, >= (or > when strict) minimum and, when given,
+    <= maximum. ``message`` states the whole rule; the error adds the text given."""
     noun = "an integer" if kind is int else "a number"
 
     def parse(text: str) -> float | int:
+        shown = repr(text) if len(text) <= 40 else f"{text[:25]!r}... ({len(text)} characters)"
         try:
             x = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"not {noun}: {text!r}") from None
-        if not math.isfinite(x) or x < minimum or (strict and x == minimum):
-            raise argparse.ArgumentTypeError(f"{message}, got {text!r}")
+        except ValueError:  # not a number, or an integer of more than 4300 digits
+            raise argparse.ArgumentTypeError(f"not {noun}: {shown}") from None
+        if not math.isfinite(x) or x < minimum or (strict and x == minimum) or (maximum is not None and x > maximum):
+            raise argparse.ArgumentTypeError(f"{message}, got {shown}")
         return x
 
     return parse

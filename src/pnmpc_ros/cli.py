@@ -8,15 +8,18 @@ import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 
 from plant_sim.errors import PlantError
-from plant_sim.plant import PlantSettings, load_plant_settings
+from plant_sim.plant import SCALE_MAX, SEED_MAX, PlantSettings, load_plant_settings
 from plant_sim.scenario.closed_loop import CONTROLLERS, run_scenario
 from plant_sim.scenario.figures import comparison_figure
 from plant_sim.scenario.outputs import write_run
 from pnmpc_core.controller import (
+    DEADLINE_MAX_S,
+    HORIZON_MAX,
     ControllerSettings,
     even_blocking,
     load_controller_settings,
@@ -24,34 +27,70 @@ from pnmpc_core.controller import (
 from pnmpc_core.description import default_config_dir
 from pnmpc_core.errors import PnmpcError
 from pnmpc_core.model import RobotModel
+from pnmpc_core.settings import DAY_S, SettingsValueError, bound_text
 
-from .argtypes import (
-    non_negative_float,
-    positive_float,
-    positive_int,
-    prepare_out,
-    seed,
-)
+from .argtypes import number, prepare_out
 from .bag.commands import add_parsers
 from .errors import SuiteError
 from .progress import ProgressBar
+
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
+
+S = TypeVar("S", bound="DataclassInstance")
+
+# The options' bounds are the configs' own (the controller's horizon and deadline, the plant's
+# scale factors and seeds); a duration is at most a day of simulated time, and at least one
+# sample (checked once the controller config is read).
+duration_s = number(
+    float, 0.0, strict=True, maximum=DAY_S, message=f"must be a positive finite number, at most {bound_text(DAY_S)} s"
+)
+horizon = number(int, 1, strict=False, maximum=HORIZON_MAX, message=f"must be >= 1 and <= {HORIZON_MAX}")
+payload_scale = number(
+    float,
+    0.0,
+    strict=True,
+    maximum=SCALE_MAX,
+    message=f"must be a positive finite number, at most {bound_text(SCALE_MAX)}",
+)
+deadline_s = number(
+    float,
+    0.0,
+    strict=False,
+    maximum=DEADLINE_MAX_S,
+    message=f"must be a finite number >= 0 and <= {bound_text(DEADLINE_MAX_S)} s",
+)
+seed = number(int, 0, strict=False, maximum=SEED_MAX, message="must be >= 0 and < 2^63")
+
+
+def _replace(option: str, settings: S, **changes: Any) -> S:
+    """``dataclasses.replace`` for a command-line override: a refusal names the option."""
+    try:
+        return dataclasses.replace(settings, **changes)
+    except SettingsValueError as exc:  # the options' bounds are the settings', so not expected
+        raise SuiteError(f"{option}: {exc.key}: {exc.message}") from None
 
 
 def _settings(args: argparse.Namespace) -> tuple[RobotModel, PlantSettings, ControllerSettings]:
     model = RobotModel.from_yaml(args.config)
     plant_settings = load_plant_settings(args.plant_config)
     if args.payload_scale is not None:
-        pert = dataclasses.replace(
-            plant_settings.perturbation, payload_mass=args.payload_scale, payload_inertia=args.payload_scale
-        )
+        option = f"--payload-scale {args.payload_scale:g}"
+        scale = args.payload_scale
+        pert = _replace(option, plant_settings.perturbation, payload_mass=scale, payload_inertia=scale)
         plant_settings = dataclasses.replace(plant_settings, perturbation=pert)
     ctl = load_controller_settings(args.controller_config)
     if args.horizon is not None:
-        ctl = dataclasses.replace(ctl, horizon=args.horizon, blocking=even_blocking(args.horizon))
+        ctl = _replace(f"--horizon {args.horizon}", ctl, horizon=args.horizon, blocking=even_blocking(args.horizon))
     if args.deadline is not None:
-        ctl = dataclasses.replace(ctl, deadline_s=args.deadline)
+        ctl = _replace(f"--deadline {args.deadline:g}", ctl, deadline_s=args.deadline)
     if args.no_bias:
         ctl = dataclasses.replace(ctl, bias=dataclasses.replace(ctl.bias, enabled=False))
+    if args.duration < ctl.sample_time_s:
+        raise SuiteError(
+            f"--duration {args.duration:g}: must be at least one sample, sample_time_s = {ctl.sample_time_s:g} s "
+            f"in {args.controller_config}"
+        )
     return model, plant_settings, ctl
 
 
@@ -198,25 +237,29 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     def common(p: argparse.ArgumentParser) -> None:
-        p.add_argument("--duration", type=positive_float, default=10.0, help="simulated seconds (default 10)")
+        p.add_argument(
+            "--duration", type=duration_s, default=10.0, help="simulated seconds (default 10; one sample to one day)"
+        )
         p.add_argument("--out", required=True, help="output folder (created; must be empty unless --overwrite)")
         p.add_argument("--overwrite", action="store_true", help="allow writing into a non-empty --out")
         p.add_argument("--config", default=str(cfg / "robot.yaml"), help="robot description YAML")
         p.add_argument("--plant-config", default=str(cfg / "plant.yaml"), help="plant settings YAML")
         p.add_argument("--controller-config", default=str(cfg / "controller.yaml"), help="controller settings YAML")
-        p.add_argument("--horizon", type=positive_int, default=None, help="override the horizon Np")
+        p.add_argument(
+            "--horizon", type=horizon, default=None, help=f"override the horizon Np (1-{HORIZON_MAX} samples)"
+        )
         p.add_argument(
             "--payload-scale",
-            type=positive_float,
+            type=payload_scale,
             default=None,
             help="scale the plant's payload mass and inertia (the model keeps the nominal)",
         )
         p.add_argument("--no-bias", action="store_true", help="switch the bias correction off")
         p.add_argument(
             "--deadline",
-            type=non_negative_float,
+            type=deadline_s,
             default=None,
-            help="solver deadline in s (0: no check, so results do not depend on machine load)",
+            help="solver deadline in s, at most 1 (0: no check, so results do not depend on machine load)",
         )
 
     sim = sub.add_parser("simulate", help="run the MuJoCo plant offline (no DDS) and write its outputs")
