@@ -67,6 +67,15 @@ def time_bound(seconds: float) -> Iterator[None]:
         signal.signal(signal.SIGALRM, old)
 
 
+@pytest.fixture
+def folder_for_files(tmp_path: Path) -> Iterator[Path]:
+    """tmp_path, with the files of more than 1 MiB removed at the end (a 50 MiB one is a case)."""
+    yield tmp_path
+    for f in tmp_path.rglob("*"):
+        if f.is_file() and f.stat().st_size > MAX_FILE_BYTES:
+            f.unlink()
+
+
 def base_text(kind: str) -> str:
     return (CONFIG / f"{kind}.yaml").read_text()
 
@@ -76,6 +85,14 @@ def _bomb(levels: int = 9) -> str:
     lines = ['  l0: &l0 ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]']
     lines += [f"  l{i}: &l{i} [{', '.join([f'*l{i - 1}'] * 9)}]" for i in range(1, levels)]
     return "bomb:\n" + "\n".join(lines) + "\n"
+
+
+def _flow_bomb(levels: int = 9) -> str:
+    """The same bomb as one flow list, to be the value of a setting (whose error message would
+    print it: 9^9 strings)."""
+    items = ['&l0 ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]']
+    items += [f"&l{i} [{', '.join([f'*l{i - 1}'] * 9)}]" for i in range(1, levels)]
+    return f"[{', '.join(items)}]"
 
 
 # ---- the faults: each writes the damaged file and says the key the error must name -------------
@@ -128,14 +145,21 @@ def alias_bomb(kind: str, d: Path) -> tuple[Path, str | None]:
     return _write(d / f"{kind}.yaml", base_text(kind) + _bomb()), "bomb."
 
 
+def alias_bomb_as_a_setting(kind: str, d: Path) -> tuple[Path, str | None]:
+    return _write(d / f"{kind}.yaml", _replace_leaf(kind, _flow_bomb())), LEAF[kind][1]
+
+
 def recursive_alias(kind: str, d: Path) -> tuple[Path, str | None]:
     return _write(d / f"{kind}.yaml", base_text(kind) + "loop: &loop [1, *loop]\n"), "loop[1]"
 
 
 def file_of_50_mb(kind: str, d: Path) -> tuple[Path, str | None]:
+    """Valid YAML: the shipped file and 50 MiB of comments (the ``big`` fixture removes it)."""
     path = _write(d / f"{kind}.yaml", base_text(kind))
+    chunk = ("#" * 1023 + "\n").encode() * 1024
     with path.open("ab") as f:
-        f.truncate(50 * 2**20)  # sparse: nothing is written, the size is what is refused
+        for _ in range(50):
+            f.write(chunk)
     return path, None
 
 
@@ -218,6 +242,7 @@ FAULTS: dict[str, Fault] = {
         duplicate_top_key,
         duplicate_nested_key,
         alias_bomb,
+        alias_bomb_as_a_setting,
         recursive_alias,
         file_of_50_mb,
         just_over_1_mib,
@@ -297,9 +322,9 @@ def _expect_refusal(load: Callable[[Path], Any], path: Path, key: str | None) ->
 @pytest.mark.parametrize("kind", list(LOADERS))
 @pytest.mark.parametrize("fault", list(FAULTS))
 def test_a_damaged_config_file_is_refused_in_one_line_naming_the_file_and_key(
-    tmp_path: Path, kind: str, fault: str
+    folder_for_files: Path, kind: str, fault: str
 ) -> None:
-    path, key = FAULTS[fault](kind, tmp_path)
+    path, key = FAULTS[fault](kind, folder_for_files)
     message = _expect_refusal(LOADERS[kind], path, key)
     if fault.startswith("duplicate"):
         assert "duplicate key" in message
@@ -316,6 +341,8 @@ def test_a_number_outside_its_bounds_is_refused_naming_the_bound(
     if kind == "robot":  # the two arms share their joints through an alias: give arm 0 its own
         data["arms"][0]["joints"] = yaml.safe_load(yaml.safe_dump(data["arms"][0]["joints"]))
     _set(data, key, value)
+    if key == "horizon":  # with blocks that fit it: the horizon alone is out of bounds
+        data["blocking"] = [value]
     path = tmp_path / f"{kind}.yaml"
     path.write_text(yaml.safe_dump(data, sort_keys=False))
     message = _expect_refusal(LOADERS[kind], path, key)
@@ -447,8 +474,8 @@ def _params_file_fault(fault: str, d: Path) -> tuple[Path, str | None]:
 
 
 @pytest.mark.parametrize("fault", PARAMS_FILE_FAULTS)
-def test_a_damaged_params_file_is_refused_in_one_line_naming_it(tmp_path: Path, fault: str) -> None:
-    path, key = _params_file_fault(fault, tmp_path)
+def test_a_damaged_params_file_is_refused_in_one_line_naming_it(folder_for_files: Path, fault: str) -> None:
+    path, key = _params_file_fault(fault, folder_for_files)
     with time_bound(BOUND_S), pytest.raises(ParameterError) as info:
         check_params_file(path)
     message = str(info.value)
@@ -543,8 +570,8 @@ CLI_FILE_CASES = [(fault, list(LOADERS)[i % len(LOADERS)]) for i, fault in enume
 
 @pytest.mark.parametrize(("fault", "kind"), CLI_FILE_CASES, ids=[f"{f}-{k}" for f, k in CLI_FILE_CASES])
 def test_a_damaged_config_file_given_to_the_command_line_ends_it_in_one_line(
-    tmp_path: Path, fault: str, kind: str
+    folder_for_files: Path, fault: str, kind: str
 ) -> None:
-    path, key = FAULTS[fault](kind, tmp_path)
-    r = _cli("simulate", "--out", str(tmp_path / "out"), "--duration", "0.01", OPTION[kind], str(path))
+    path, key = FAULTS[fault](kind, folder_for_files)
+    r = _cli("simulate", "--out", str(folder_for_files / "out"), "--duration", "0.01", OPTION[kind], str(path))
     _expect_cli_refusal(r, f"{path}: ", *([f": {key}"] if key else []))
