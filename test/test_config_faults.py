@@ -557,7 +557,7 @@ CLI_OPTIONS = [
 ]
 
 
-@pytest.mark.parametrize(("args", "message"), CLI_OPTIONS, ids=[" ".join(a)[:40] for a, _ in CLI_OPTIONS])
+@pytest.mark.parametrize(("args", "message"), CLI_OPTIONS, ids=["=".join(a)[:40] for a, _ in CLI_OPTIONS])
 def test_a_bad_option_is_refused_in_one_line_naming_it(tmp_path: Path, args: list[str], message: str) -> None:
     r = _cli("simulate", "--out", str(tmp_path / "out"), *args)
     _expect_cli_refusal(r, message)
