@@ -99,10 +99,12 @@ class StampedStore:
         self._d: OrderedDict[int, Any] = OrderedDict()
         self._parsed: dict[int, Any] = {}
         self.puts = 0  # every arrival, repeats included
+        self.max_ns = -1  # the newest stamp ever put
 
     def put(self, msg: Any, parsed: Any = None, ns: int | None = None) -> None:
         self.puts += 1
         ns = m.from_stamp(msg.header.stamp) if ns is None else ns
+        self.max_ns = max(self.max_ns, ns)
         self._d[ns] = msg
         self._parsed[ns] = parsed
         while len(self._d) > HISTORY:
@@ -172,7 +174,11 @@ class SampleLogic:
             detail = f"stamp {ns * 1e-9:.4f} s, handled up to {self.done_ns * 1e-9:.4f} s"
             self.rejections.refuse(topic.name, "stale", detail)
             return False
-        if self.done_ns >= 0 and ns > self.done_ns + self.max_ahead_ns:
+        # Ahead of what: in lockstep, of the newest handled sample (the loop never runs ahead); in
+        # realtime, of the newest sample taken on this topic too, since a node that fell behind
+        # must still take the samples that come now.
+        anchor = self.done_ns if self.mode == "lockstep" else max(self.done_ns, store.max_ns)
+        if anchor >= 0 and ns > anchor + self.max_ahead_ns:
             self.rejections.refuse(
                 topic.name, "future", f"stamp {ns * 1e-9:.4f} s, more than {self.max_ahead_ns * 1e-9:g} s ahead"
             )
@@ -228,7 +234,7 @@ class SampleLogic:
         ns = self.next_sample(trigger)
         if ns is None:
             return None
-        stamps = trigger.stamps_newest_first()
+        stamps = sorted(trigger.stamps_newest_first(), reverse=True)  # by stamp, whatever the arrival order
         if self.mode == "lockstep":
             # Every sample, in order: the oldest unhandled one, once all its inputs are in. (The
             # plant never runs ahead, but a bag replayed into a node may.)
