@@ -157,10 +157,15 @@ def test_every_message_decodes_with_rosbags_and_counts_match_what_the_nodes_publ
     last: dict[str, tuple[int, dict[str, int]]] = {}
     for pub, msg in reports:
         st = msg.status[0]
-        last[st.name] = (pub, {kv.key.removeprefix("published "): int(kv.value) for kv in st.values})
-    assert set(last) == set(topo.NODES)
+        counts = {
+            kv.key.removeprefix("published "): int(kv.value) for kv in st.values if kv.key.startswith("published ")
+        }
+        last[st.name] = (pub, counts)
+    # Every node of the suite reports (the start script may report too: its counts are not checked).
+    assert set(topo.NODES) <= set(last), sorted(last)
     checked = 0
-    for node, (t_report, counts) in last.items():
+    for node in topo.NODES:
+        t_report, counts = last[node]
         for topic, n in counts.items():
             if topic == topo.PLANT_DIAGNOSTICS.name:
                 continue  # the plant reports from start-up, before the recorder has subscribed

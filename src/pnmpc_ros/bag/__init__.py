@@ -1,10 +1,13 @@
 """rosbag2 bags in MCAP, written and read with the ``mcap`` library (rosbag2 is not on PyPI).
 
 One module per concern, as rosbags splits its own: ``definitions`` (message definitions and type
-hashes from the ament index), ``metadata`` (``metadata.yaml`` and the QoS text), ``writer``,
-``reader``, ``qos`` (rclpy profiles to and from rosbag2's), ``types`` (message classes by name),
+hashes from the ament index), ``metadata`` (``metadata.yaml``, read with a bound, and the QoS
+text), ``writer``, ``scan`` (the file walked record by record, every CRC checked, damage named),
+``reader``, ``reindex`` (``pnmpc bag reindex``), ``qos`` (rclpy profiles to and from rosbag2's),
+``types`` (message classes by name, and the decoder that skips what does not decode),
 ``recorder`` and ``player`` (the ``pnmpc record`` and ``pnmpc replay`` commands, rclpy nodes) and
-``commands`` (``pnmpc bag info`` and ``pnmpc plot``). Importing this package loads no rclpy.
+``commands`` (``pnmpc bag info``, ``pnmpc bag reindex`` and ``pnmpc plot``). Importing this
+package loads no rclpy.
 """
 
 from .errors import BagError

@@ -1,11 +1,19 @@
-"""``pnmpc bag info BAG_DIR`` and ``pnmpc plot BAG_DIR --out DIR``: a bag's contents, and the
-figures of ``pnmpc simulate`` made from a recorded run, from the bag alone."""
+"""``pnmpc bag info BAG_DIR``, ``pnmpc bag reindex BAG_DIR`` and ``pnmpc plot BAG_DIR --out DIR``:
+a bag's contents (every chunk checked), a crashed recorder's bag made whole, and the figures of
+``pnmpc simulate`` made from a recorded run, from the bag alone.
+
+Damage policy (the same in ``replay``): a damaged chunk is skipped with a warning on stderr that
+names it (index and file offset) and the messages it took with it, a message that does not
+decode is skipped and counted, the command does the rest of its work, and exits 1; a bag that
+cannot be read at all is a one-line error and exit 2.
+"""
 
 from __future__ import annotations
 
 import argparse
 import datetime as dt
 import json
+import sys
 from pathlib import Path
 
 from pnmpc_core.description import default_config_dir
@@ -13,7 +21,8 @@ from pnmpc_core.model import RobotModel
 
 from ..wiring import topology as topo
 from .errors import BagError
-from .reader import BagReader, BagSummary
+from .reader import BagReader, BagSummary, warn_damage
+from .types import Decoder
 
 
 def _human_bytes(n: int) -> str:
@@ -30,14 +39,25 @@ def _human_bytes(n: int) -> str:
 def info_text(summary: BagSummary, path: Path) -> str:
     start = dt.datetime.fromtimestamp(summary.start_ns * 1e-9, tz=dt.UTC)
     end = dt.datetime.fromtimestamp(summary.end_ns * 1e-9, tz=dt.UTC)
-    complete = (
-        "yes" if summary.complete else "NO: the recorder did not finish (no summary); read up to the last whole record"
-    )
+    if summary.complete:
+        complete = "yes"
+    else:
+        complete = "NO: the recorder did not finish (no summary); read up to the last whole record"
+        if summary.tail_bytes:
+            complete += f" ({summary.tail_bytes} bytes of a cut-off tail left out)"
+        complete += "; `pnmpc bag reindex` completes it"
     size = _human_bytes(summary.size_bytes)
+    chunks = f"{summary.chunks} chunks" + (f" + {summary.chunks_damaged} damaged" if summary.chunks_damaged else "")
+    checked = "every chunk's CRC, and the data section's and summary's where present: sound"
+    if summary.damaged:
+        checked = f"DAMAGED: {len(summary.damage)} part(s), listed below; the counts are of what reads"
+    elif summary.unverified_chunks:
+        checked = f"{summary.unverified_chunks} chunks carry no CRC (not written by this suite): not verified"
     lines = [
         f"Bag:          {path}",
-        f"File:         {summary.file.name} ({size}, {summary.chunks} chunks, {summary.compression})",
+        f"File:         {summary.file.name} ({size}, {chunks}, {summary.compression})",
         f"Complete:     {complete}",
+        f"Checked:      {checked}",
         f"Duration:     {summary.duration_s:.3f} s",
         f"Start:        {start.isoformat(timespec='milliseconds')} ({summary.start_ns} ns)",
         f"End:          {end.isoformat(timespec='milliseconds')} ({summary.end_ns} ns)",
@@ -53,13 +73,22 @@ def info_text(summary: BagSummary, path: Path) -> str:
             t = summary.topics[name]
             rate = (t.count - 1) / summary.duration_s if summary.duration_s > 0 and t.count > 1 else float("nan")
             lines.append(f"  {name:<{wn}}  {t.type:<{wt}}  {t.count:8d}  {rate:9.1f}")
+    if summary.damage:
+        lines += ["", "Damage:", *(f"  {d}" for d in summary.damage)]
+    if summary.lost:
+        n = sum(summary.lost.values())
+        why = "in damaged chunks" if summary.damaged else "in the cut-off tail"
+        lines.append("")
+        lines.append(f"Lost:         {n} messages that {summary.expected_from} counts are not in the file ({why})")
+        lines += [f"  {name}  {k}" for name, k in sorted(summary.lost.items())]
     return "\n".join(lines)
 
 
 def cmd_info(args: argparse.Namespace) -> int:
     reader = BagReader(Path(args.bag))
+    s = reader.summary
+    warn_damage("bag info", s)
     if args.json:
-        s = reader.summary
         print(
             json.dumps(
                 {
@@ -70,22 +99,48 @@ def cmd_info(args: argparse.Namespace) -> int:
                     "end_ns": s.end_ns,
                     "messages": s.message_count,
                     "chunks": s.chunks,
+                    "chunks_damaged": s.chunks_damaged,
                     "compression": s.compression,
                     "size_bytes": s.size_bytes,
+                    "tail_bytes": s.tail_bytes,
+                    "damage": s.damage,
+                    "lost": s.lost,
                     "topics": {n: {"type": t.type, "count": t.count} for n, t in s.topics.items()},
                 },
                 indent=2,
             )
         )
     else:
-        print(info_text(reader.summary, Path(args.bag)))
-    return 0
+        print(info_text(s, Path(args.bag)))
+    return 1 if s.damaged else 0
 
 
-def decode_run(reader: BagReader, arm: str) -> dict[str, list]:
-    """The bag's run topics, decoded (with the classes of this install) by run-array key."""
-    from rclpy.serialization import deserialize_message
+def cmd_reindex(args: argparse.Namespace) -> int:
+    from .reindex import reindex
 
+    def warn(line: str) -> None:
+        print(f"pnmpc bag reindex: warning: {line}", file=sys.stderr)
+
+    report = reindex(Path(args.bag), force=args.force, on_damage=warn)
+    for line in report.damage:
+        warn(f"{report.file}: {line}")
+    n = sum(report.counts.values())
+    was = "complete before (--force)" if report.was_complete else "no summary before"
+    print(
+        f"pnmpc bag reindex: {args.bag}: {n} messages on {len(report.counts)} topics in {report.chunks} chunks "
+        f"({was}; {report.chunks_damaged} damaged chunks skipped; {report.tail_bytes} bytes of a cut-off tail "
+        f"dropped); {report.file.name} now has its summary ({report.old_size} -> {report.new_size} bytes)"
+    )
+    if not args.quiet:
+        width = max((len(name) for name in report.counts), default=0)
+        for name, count in sorted(report.counts.items()):
+            print(f"  {name:<{width}}  {count:8d}")
+    return 1 if report.damage else 0
+
+
+def decode_run(reader: BagReader, arm: str, decode: Decoder) -> dict[str, list]:
+    """The bag's run topics, decoded (with the classes of this install) by run-array key; a
+    message that does not decode is left out (``decode`` counts it)."""
     from ..wiring.run_arrays import run_topics
     from .types import message_class
 
@@ -96,8 +151,10 @@ def decode_run(reader: BagReader, arm: str) -> dict[str, list]:
     key_of = {t.name: k for k, t in wanted.items()}
     classes = {t.name: message_class(t.type) for t in wanted.values()}
     out: dict[str, list] = {k: [] for k in wanted}
-    for msg in reader.messages([t.name for t in wanted.values()]):
-        out[key_of[msg.topic]].append(deserialize_message(msg.data, classes[msg.topic]))
+    for msg in reader.messages([t.name for t in wanted.values()], on_damage=decode.warn):
+        decoded = decode(msg, classes[msg.topic])
+        if decoded is not None:
+            out[key_of[msg.topic]].append(decoded)
     return out
 
 
@@ -112,13 +169,15 @@ def cmd_plot(args: argparse.Namespace) -> int:
     model = RobotModel.from_yaml(args.config)
     if args.arm not in model.layout.arm_names:
         raise BagError(f"--arm {args.arm}: the robot has arms {', '.join(model.layout.arm_names)}")
-    urdf = robot_description(reader)
+    warn_damage("plot", reader.summary)
+    decode = Decoder("plot")
+    urdf = robot_description(reader, decode)
     if urdf is not None and urdf != model.urdf:
         raise BagError(
             f"bag {args.bag}: its /robot_description is not the robot of {args.config} "
             "(pass the robot YAML the run was made with, --config)"
         )
-    msgs = decode_run(reader, args.arm)
+    msgs = decode_run(reader, args.arm, decode)
     arrays, incomplete = run_arrays(model, msgs, args.arm)
     if len(arrays["t"]) < 2:
         raise BagError(f"bag {args.bag}: fewer than two complete samples (every run topic at the same stamp)")
@@ -138,30 +197,46 @@ def cmd_plot(args: argparse.Namespace) -> int:
     )
     if m.get("rms_position_error_m") is not None:
         print(f"RMS error {1e3 * m['rms_position_error_m']:.4f} mm over t >= 2 s, settling {m['settling_time_s']} s")
-    return 0
+    if decode.skipped:
+        print(f"pnmpc plot: warning: {decode.summary()}; the figures are made without them", file=sys.stderr)
+    return 1 if reader.summary.damaged or decode.skipped else 0
 
 
-def robot_description(reader: BagReader) -> str | None:
+def robot_description(reader: BagReader, decode: Decoder) -> str | None:
+    """The recorded URDF (the first /robot_description that decodes), or None."""
     name = topo.ROBOT_DESCRIPTION.name
     if name not in reader.summary.topics:
         return None
-    from rclpy.serialization import deserialize_message
     from std_msgs.msg import String
 
-    for msg in reader.messages([name]):
-        text: str = deserialize_message(msg.data, String).data
-        return text
+    for msg in reader.messages([name], on_damage=decode.warn):
+        decoded = decode(msg, String)
+        if decoded is not None:
+            text: str = decoded.data
+            return text
     return None
 
 
 def add_parsers(sub: argparse._SubParsersAction) -> None:
     cfg = default_config_dir()
-    bag = sub.add_parser("bag", help="inspect a bag (pnmpc bag info BAG_DIR)")
+    bag = sub.add_parser("bag", help="inspect a bag, or make a crashed one whole (pnmpc bag info|reindex BAG_DIR)")
     bag_sub = bag.add_subparsers(dest="bag_command", required=True, metavar="BAG_COMMAND")
-    info = bag_sub.add_parser("info", help="duration, topics, types, counts, rates")
+    info = bag_sub.add_parser(
+        "info", help="duration, topics, types, counts, rates; every chunk's CRC checked (exit 1 if damaged)"
+    )
     info.add_argument("bag", metavar="BAG_DIR")
     info.add_argument("--json", action="store_true", help="machine-readable")
     info.set_defaults(func=cmd_info)
+    reindex = bag_sub.add_parser(
+        "reindex",
+        help="give a bag whose recorder died (no summary, a cut-off tail) its summary back, as ros2 bag reindex",
+    )
+    reindex.add_argument("bag", metavar="BAG_DIR")
+    reindex.add_argument(
+        "--force", action="store_true", help="rewrite a complete bag too (without its damaged chunks, if any)"
+    )
+    reindex.add_argument("--quiet", action="store_true", help="no per-topic counts")
+    reindex.set_defaults(func=cmd_reindex)
     plot = sub.add_parser("plot", help="the figures of `pnmpc simulate`, from a recorded run's bag")
     plot.add_argument("bag", metavar="BAG_DIR")
     plot.add_argument("--out", required=True, help="output folder (created; must be empty unless --overwrite)")

@@ -4,6 +4,7 @@ rosbag2's own keys (``bag.qos`` converts them)."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -41,10 +42,78 @@ QOS_KEYS = (
 )
 
 
+# ---- YAML, both ways: no anchors or aliases (rosbag2's yaml-cpp writes none), bounded input --
+
+
+class _Dumper(yaml.SafeDumper):
+    """Never an anchor, even for an object that appears twice (rosbag2 writes none, and the
+    reader refuses them)."""
+
+    def ignore_aliases(self, _data: Any) -> bool:
+        return True
+
+
+class _Loader(yaml.SafeLoader):
+    """The safe loader without anchors and aliases (so no "billion laughs"), nested at most
+    ``MAX_DEPTH`` deep (so no recursion blow-up)."""
+
+    MAX_DEPTH = 32
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self._depth = 0
+
+    def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node | None:
+        event = self.peek_event()
+        if isinstance(event, yaml.AliasEvent) or getattr(event, "anchor", None) is not None:
+            raise yaml.composer.ComposerError(
+                None, None, "anchors and aliases (& and *) are not allowed here", event.start_mark
+            )
+        if self._depth >= self.MAX_DEPTH:
+            raise yaml.composer.ComposerError(None, None, f"nested deeper than {self.MAX_DEPTH}", event.start_mark)
+        self._depth += 1
+        try:
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+
+def dump_yaml(data: Any) -> str:
+    return yaml.dump(data, Dumper=_Dumper, sort_keys=False, default_flow_style=False)
+
+
+def load_yaml(text: str) -> Any:
+    """YAML as the bag code reads it: plain data, no anchors or aliases, bounded depth
+    (:class:`yaml.YAMLError` otherwise)."""
+    return yaml.load(text, Loader=_Loader)
+
+
+#: metadata.yaml of a bag is a few kB per topic: one this large is not one (or an attack).
+METADATA_MAX_BYTES = 1 << 20
+
+
+def read_metadata_yaml(path: Path) -> Any:
+    """A bag's metadata.yaml, parsed: refused (:class:`BagError` naming it) when larger than
+    1 MiB, not UTF-8, not YAML, or using anchors and aliases."""
+    try:
+        with open(path, "rb") as f:
+            raw = f.read(METADATA_MAX_BYTES + 1)
+    except OSError as exc:
+        raise BagError(f"{path}: cannot read it: {exc.strerror}") from None
+    if len(raw) > METADATA_MAX_BYTES:
+        raise BagError(f"{path}: larger than {METADATA_MAX_BYTES} bytes (1 MiB); not a bag's metadata")
+    try:
+        return load_yaml(raw.decode())
+    except UnicodeDecodeError:
+        raise BagError(f"{path}: not UTF-8 text") from None
+    except yaml.YAMLError as exc:
+        raise BagError(f"{path}: not valid YAML: {' '.join(str(exc).split())}") from None
+
+
 def qos_yaml(profiles: Sequence[dict[str, Any]]) -> str:
     """QoS profiles as the YAML text rosbag2 stores in a channel's ``offered_qos_profiles``
     (yaml-cpp's block style, no final newline)."""
-    return yaml.safe_dump(_qos_list(profiles), sort_keys=False, default_flow_style=False).rstrip("\n")
+    return dump_yaml(_qos_list(profiles)).rstrip("\n")
 
 
 def _qos_list(profiles: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
@@ -54,9 +123,9 @@ def _qos_list(profiles: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
 def parse_qos_yaml(text: str | list, where: str) -> list[dict[str, Any]]:
     """A channel's QoS text, or metadata.yaml's entry (a list from version 9, text before)."""
     try:
-        data = text if isinstance(text, list) else (yaml.safe_load(text) if text else [])
+        data = text if isinstance(text, list) else (load_yaml(text) if text else [])
     except yaml.YAMLError as exc:
-        raise BagError(f"{where}: offered_qos_profiles is not YAML: {exc}") from None
+        raise BagError(f"{where}: offered_qos_profiles is not YAML: {' '.join(str(exc).split())}") from None
     if not isinstance(data, list) or not all(isinstance(p, dict) for p in data):
         raise BagError(f"{where}: offered_qos_profiles is not a list of QoS profiles")
     return data
@@ -120,12 +189,19 @@ def metadata_document(
 
 
 def write_atomically(path: Path, text: str) -> None:
+    """``text`` into ``path`` through a temporary file beside it: ``path`` is the old text or the
+    new one, never a part; a failed write (a full disk) leaves the old one and no temporary file."""
     tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "w") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
 
 
 def check_new_bag_dir(path: Path) -> None:

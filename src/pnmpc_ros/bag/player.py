@@ -5,6 +5,10 @@ recorded for each topic, at the recorded pace scaled by ``--rate``. Before the f
 it waits (up to ``--wait``) until every subscriber already in the graph has matched, so a
 subscriber started before the player gets everything; at the end it waits for reliable
 messages to be acknowledged before it leaves.
+
+Nothing that does not decode goes out: each message is deserialized with its type first, and
+one that fails is skipped, counted and named on stderr. A damaged chunk is skipped with a
+warning that names it (the reader checks every chunk's CRC). Either makes the exit status 1.
 """
 
 from __future__ import annotations
@@ -30,18 +34,37 @@ from ..argtypes import (
     add_dds_options,
     apply_dds_options,
     non_negative_float,
-    positive_float,
+    number,
 )
 from ..wiring import topology as topo
 from .errors import BagError
 from .qos import qos_from_dict
-from .reader import BagReader
-from .types import message_class
+from .reader import BagReader, warn_damage
+from .types import Decoder, message_class
 
 #: Discovery does not report a publisher's depth, so a bag cannot hold it: the player queues
 #: this many, enough that a reliable subscriber on loopback never loses one.
 PUBLISHER_DEPTH = 1000
 SETTLE_S = 1.0  # the graph must be quiet this long before the matching counts are trusted
+#: --rate and --clock bounds: beyond them a replay would take ages or spin on its clock.
+RATE_MIN, RATE_MAX = 1e-3, 1e3
+CLOCK_MAX_HZ = 1000.0
+
+
+def _bounded(lo: float, hi: float, strict_lo: bool, what: str) -> Callable[[str], float]:
+    check = number(float, lo, strict=strict_lo, message=what)
+
+    def parse(text: str) -> float:
+        x = float(check(text))
+        if x > hi:
+            raise argparse.ArgumentTypeError(f"{what}, got {text!r}")
+        return x
+
+    return parse
+
+
+rate_factor = _bounded(RATE_MIN, RATE_MAX, False, f"must be a number from {RATE_MIN:g} to {RATE_MAX:g}")
+clock_hz = _bounded(0.0, CLOCK_MAX_HZ, True, f"must be a number above 0 and at most {CLOCK_MAX_HZ:g} Hz")
 
 
 class Player(Node):
@@ -56,8 +79,10 @@ class Player(Node):
             qos = qos_from_dict(info.offered_qos[0], where) if info.offered_qos else QoSProfile(depth=10)
             qos.depth = max(qos.depth, PUBLISHER_DEPTH)
             self.publishers_by_topic[t] = self.create_publisher(message_class(info.type), t, qos)
+        self.classes = {t: message_class(reader.summary.topics[t].type) for t in self.topics}
         self.clock_pub: Publisher | None = None
         self.published = dict.fromkeys(self.topics, 0)
+        self.decode = Decoder("replay")
 
     def enable_clock(self) -> None:
         self.clock_pub = self.create_publisher(Clock, topo.CLOCK_TOPIC.name, topo.CLOCK)
@@ -112,7 +137,9 @@ class Player(Node):
         while not stop.is_set():
             t0 = time.monotonic()
             next_clock = t0
-            for msg in self.reader.messages(self.topics, start_ns=first_ns):
+            for msg in self.reader.messages(self.topics, start_ns=first_ns, on_damage=self.decode.warn):
+                if self.decode(msg, self.classes[msg.topic]) is None:
+                    continue  # never published: a subscriber would get what it cannot read
                 due = t0 + (msg.log_time_ns - first_ns) * 1e-9 / rate
                 while True:
                     now = time.monotonic()
@@ -144,18 +171,23 @@ class Player(Node):
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="pnmpc replay", description=(__doc__ or "").splitlines()[0])
     ap.add_argument("bag", metavar="BAG_DIR")
-    ap.add_argument("--rate", type=positive_float, default=1.0, help="playback speed factor (default 1)")
+    ap.add_argument(
+        "--rate",
+        type=rate_factor,
+        default=1.0,
+        help=f"playback speed factor, {RATE_MIN:g} to {RATE_MAX:g} (default 1)",
+    )
     ap.add_argument("--start", type=non_negative_float, default=0.0, help="skip this many seconds of the bag")
     ap.add_argument("--loop", action="store_true", help="play again from the start, until Ctrl-C")
     ap.add_argument("--topics", nargs="+", default=None, metavar="TOPIC", help="play only these topics")
     ap.add_argument(
         "--clock",
-        type=positive_float,
+        type=clock_hz,
         nargs="?",
         const=40.0,
         default=None,
         metavar="HZ",
-        help="publish /clock with the bag's time at HZ (default 40 when given)",
+        help=f"publish /clock with the bag's time at HZ, at most {CLOCK_MAX_HZ:g} (default 40 when given)",
     )
     ap.add_argument(
         "--wait",
@@ -176,7 +208,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         topics = reader.require_topics(args.topics)
         if not reader.summary.complete:
             print(
-                f"pnmpc replay: warning: bag {args.bag} is incomplete (its recorder did not finish); "
+                f"pnmpc replay: warning: bag {args.bag} has no sound summary (its recorder did not finish"
+                f"{', or its end is damaged' if reader.summary.damaged else ''}); "
                 f"playing the {reader.summary.message_count} messages up to where it stops",
                 file=sys.stderr,
             )
@@ -185,6 +218,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BagError as exc:
         print(f"pnmpc replay: error: {exc}", file=sys.stderr)
         return 2
+    warn_damage("replay", reader.summary)
     if args.clock is not None and topo.CLOCK_TOPIC.name in topics:
         print("pnmpc replay: --clock given: the recorded /clock is not played", file=sys.stderr)
         topics.remove(topo.CLOCK_TOPIC.name)
@@ -234,6 +268,10 @@ def main(argv: Sequence[str] | None = None) -> int:
             print("pnmpc replay: some reliable messages were not acknowledged within 5 s", file=sys.stderr)
         if status == 0:
             print(f"pnmpc replay: published {total} messages on {len(topics)} topics", flush=True)
+            if player.decode.skipped:
+                print(f"pnmpc replay: warning: {player.decode.summary()}; not published", file=sys.stderr)
+            if player.decode.skipped or reader.summary.damaged:
+                status = 1
         player.destroy_node()
     finally:
         rclpy.try_shutdown()

@@ -1,25 +1,23 @@
 """Reading a rosbag2 MCAP bag: its metadata checked, its messages in log-time order.
 
-The reader accepts a bag whose recorder was killed (no summary section) and says so; anything
-else that is not a rosbag2 MCAP bag gets a :class:`BagError` that names the file and what is
-wrong with it.
+The file is walked and checked by :mod:`.scan` (every chunk's CRC, the data section's and the
+summary's, the message indexes), not read on trust: a damaged chunk is skipped and named in
+``summary.damage`` with the messages it took with it, and the rest reads. A bag whose recorder
+was killed (no summary, maybe a cut-off last chunk) reads up to its last whole record, and says
+so. What is not a rosbag2 MCAP bag at all, or whose metadata.yaml is unreadable, too large or
+uses YAML anchors, gets a :class:`BagError` that names the file and what is wrong with it.
 """
 
 from __future__ import annotations
 
-import os
-import struct
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
-from dataclasses import dataclass
+import heapq
+import sys
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any
 
-import yaml
-from mcap.exceptions import McapError
-from mcap.reader import SeekingReader
-from mcap.records import Channel, Chunk, Footer, Header, McapRecord, Message, Schema
-from mcap.stream_reader import StreamReader, breakup_chunk
+from mcap.records import Message
 
 from .errors import BagError
 from .metadata import (
@@ -30,11 +28,9 @@ from .metadata import (
     SCHEMA_ENCODING,
     TopicInfo,
     parse_qos_yaml,
+    read_metadata_yaml,
 )
-
-MCAP_MAGIC = b"\x89MCAP0\r\n"
-#: What the mcap library raises on a damaged or cut-off file.
-MCAP_ERRORS = (McapError, EOFError, struct.error, ValueError, RuntimeError, KeyError)
+from .scan import Bad, ChunkRef, Damage, Scan, read_chunk, scan
 
 
 @dataclass(frozen=True)
@@ -49,14 +45,22 @@ class BagMessage:
 
 @dataclass
 class BagSummary:
-    topics: dict[str, TopicInfo]
+    topics: dict[str, TopicInfo]  # counts: the messages that can be read
     start_ns: int
     end_ns: int
     complete: bool  # the file has its summary (the recorder finished); False after a crash
     file: Path
     size_bytes: int
-    chunks: int
+    chunks: int  # sound chunks
     compression: str
+    chunks_damaged: int = 0
+    damage: list[str] = field(default_factory=list)  # one line per damaged part, naming it
+    #: Messages per topic that the summary (or, without one, metadata.yaml) counts and the file
+    #: no longer holds: in damaged chunks, or (a bag without summary) in its cut-off tail.
+    lost: dict[str, int] = field(default_factory=dict)
+    expected_from: str = ""  # "the summary", "metadata.yaml" or "" (nothing to compare with)
+    tail_bytes: int = 0  # bytes of a cut-off tail, after the last whole record
+    unverified_chunks: int = 0  # chunks without a CRC (another writer's)
 
     @property
     def duration_s(self) -> float:
@@ -66,6 +70,28 @@ class BagSummary:
     def message_count(self) -> int:
         return sum(t.count for t in self.topics.values())
 
+    @property
+    def damaged(self) -> bool:
+        return bool(self.damage)
+
+    def warnings(self) -> list[str]:
+        """What a command says on stderr about this bag's damage: each damaged part, then the total."""
+        out = [f"{self.file}: {d}" for d in self.damage]
+        if self.damage and self.expected_from:
+            n = sum(self.lost.values())
+            out.append(
+                f"{self.file}: {n} of {n + self.message_count} messages lost in all "
+                f"({self.expected_from} counts {n + self.message_count}; {self.message_count} read)"
+            )
+        return out
+
+
+def warn_damage(command: str, summary: BagSummary) -> None:
+    """Each damaged part of the bag on stderr, a line each: what every command says before it
+    goes on with the rest (the damage policy, README's Bags section)."""
+    for line in summary.warnings():
+        print(f"pnmpc {command}: warning: {line}", file=sys.stderr)
+
 
 def _require(cond: bool, where: str, what: str) -> None:
     if not cond:
@@ -73,11 +99,12 @@ def _require(cond: bool, where: str, what: str) -> None:
 
 
 class BagReader:
-    """A rosbag2 MCAP bag, opened for reading: its metadata checked, its messages in log-time order.
+    """A rosbag2 MCAP bag, opened for reading: its metadata checked, its file walked and checked,
+    its messages in log-time order.
 
     A bag whose recorder was killed (no summary section, maybe a cut-off last record) still
     reads: everything up to the last complete record is returned, and ``summary.complete`` is
-    False.
+    False. A damaged chunk is skipped: ``summary.damage`` names it.
     """
 
     def __init__(self, path: str | Path) -> None:
@@ -90,10 +117,7 @@ class BagReader:
             )
         meta_path = self.path / METADATA_FILE
         _require(meta_path.is_file(), str(self.path), f"no {METADATA_FILE} (not a rosbag2 bag)")
-        try:
-            doc = yaml.safe_load(meta_path.read_text())
-        except (yaml.YAMLError, UnicodeDecodeError) as exc:
-            raise BagError(f"{meta_path}: not valid YAML: {exc}") from None
+        doc = read_metadata_yaml(meta_path)
         info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
         if not isinstance(info, dict):
             raise BagError(f"{meta_path}: no rosbag2_bagfile_information (not a rosbag2 bag)")
@@ -114,111 +138,57 @@ class BagReader:
         _require(len(files) == 1, str(meta_path), f"{len(files)} files: split bags are not supported")
         self.file = self.path / files[0]
         _require(self.file.is_file(), str(meta_path), f"lists {files[0]}, which is missing")
-        self.summary = self._scan()
+        self.scan = scan_bag_file(self.file)
+        self.summary = self._summarize(metadata_counts(info))
 
-    # The file is read twice at most: once here (channels, counts, completeness), once per iteration.
-    @contextmanager
-    def _open_stream(self) -> Iterator[BinaryIO]:
-        with open(self.file, "rb") as f:
-            if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
-                raise BagError(f"{self.file}: not an MCAP file (bad magic)")
-            f.seek(0)
-            yield f
-
-    def _complete(self, f: BinaryIO) -> bool:
-        size = os.fstat(f.fileno()).st_size
-        if size < 2 * len(MCAP_MAGIC) + 1 + 8 + 20:
-            return False
-        f.seek(size - len(MCAP_MAGIC))
-        ok = f.read() == MCAP_MAGIC
-        f.seek(0)
-        return ok
-
-    def _records(self, f: BinaryIO) -> Iterator[McapRecord]:
-        """Records in file order, chunks opened (and counted in ``self._chunks_seen``); stops
-        quietly where a crash cut the file off."""
-        reader = StreamReader(f, skip_magic=False, emit_chunks=True, validate_crcs=True)
-        self._chunks_seen = 0
-        self._compression_seen = "none"
-        try:
-            for rec in reader.records:
-                if isinstance(rec, Chunk):
-                    inner = breakup_chunk(rec, validate_crc=True)
-                    self._chunks_seen += 1
-                    self._compression_seen = rec.compression or "none"
-                    yield from inner
-                else:
-                    yield rec
-        except MCAP_ERRORS as exc:
-            if self._complete_flag:  # a finished file must read to its end
-                raise BagError(f"{self.file}: corrupt MCAP: {exc}") from None
-            # the cut-off tail: what came before it stands
-
-    def _scan(self) -> BagSummary:
-        with self._open_stream() as f:
-            self._complete_flag = self._complete(f)
-            size = os.fstat(f.fileno()).st_size
-            if self._complete_flag:
-                try:
-                    summary = SeekingReader(f).get_summary()
-                except MCAP_ERRORS as exc:
-                    raise BagError(f"{self.file}: corrupt MCAP summary: {exc}") from None
-                f.seek(0)
-            else:
-                summary = None
-            schemas: dict[int, Schema] = {}
-            channels: dict[int, Channel] = {}
-            counts: dict[int, int] = {}
-            self._check_header(f)
-            start, end, chunks = None, 0, 0
-            compression = "none"
-            if summary is not None and summary.statistics is not None:
-                schemas, channels = dict(summary.schemas), dict(summary.channels)
-                counts = dict(summary.statistics.channel_message_counts)
-                if summary.statistics.message_count:
-                    start, end = summary.statistics.message_start_time, summary.statistics.message_end_time
-                chunks = summary.statistics.chunk_count
-                compression = next((c.compression for c in summary.chunk_indexes), "none") or "none"
-            else:
-                for rec in self._records(f):
-                    if isinstance(rec, Schema):
-                        schemas[rec.id] = rec
-                    elif isinstance(rec, Channel):
-                        channels[rec.id] = rec
-                    elif isinstance(rec, Message):
-                        counts[rec.channel_id] = counts.get(rec.channel_id, 0) + 1
-                        start = rec.log_time if start is None else min(start, rec.log_time)
-                        end = max(end, rec.log_time)
-                    elif isinstance(rec, Footer):
-                        break
-                chunks, compression = self._chunks_seen, self._compression_seen
+    def _summarize(self, from_metadata: dict[str, int] | None) -> BagSummary:
+        s = self.scan
         topics: dict[str, TopicInfo] = {}
         self._channel_topic: dict[int, tuple[str, str]] = {}
-        for cid, ch in channels.items():
+        for cid, ch in sorted(s.channels.items()):
             where = f"{self.file}: channel {ch.topic}"
             _require(
                 ch.message_encoding == MESSAGE_ENCODING, where, f"message encoding {ch.message_encoding!r}, not cdr"
             )
-            schema = schemas.get(ch.schema_id)
+            schema = s.schemas.get(ch.schema_id)
             if schema is None or schema.encoding != SCHEMA_ENCODING:
                 raise BagError(f"{where}: schema missing or not ros2msg")
             qos = parse_qos_yaml(ch.metadata.get("offered_qos_profiles", ""), where)
             topics[ch.topic] = TopicInfo(
-                ch.topic, schema.name, qos, ch.metadata.get("topic_type_hash", ""), counts.get(cid, 0)
+                ch.topic, schema.name, qos, ch.metadata.get("topic_type_hash", ""), s.counts.get(cid, 0)
             )
             self._channel_topic[cid] = (ch.topic, schema.name)
-        return BagSummary(topics, start or 0, end, self._complete_flag, self.file, size, chunks, compression)
-
-    def _check_header(self, f: BinaryIO) -> None:
-        """The first record must be the header of the ros2 profile."""
-        try:
-            rec = next(iter(StreamReader(f, skip_magic=False).records), None)
-        except MCAP_ERRORS as exc:
-            raise BagError(f"{self.file}: corrupt MCAP header: {exc}") from None
-        f.seek(0)
-        profile = rec.profile if isinstance(rec, Header) else None
-        if profile != PROFILE:
-            raise BagError(f"{self.file}: MCAP profile {profile!r}, not {PROFILE!r} (not a rosbag2 bag)")
+        topic_of = {cid: ch.topic for cid, ch in s.channels.items()}
+        expected: dict[str, int] | None = None
+        expected_from = ""
+        if s.summary_counts is not None:
+            expected, expected_from = {}, "the summary"
+            for cid, n in s.summary_counts.items():
+                name = topic_of.get(cid, f"channel {cid}")
+                expected[name] = expected.get(name, 0) + n
+        elif from_metadata is not None:
+            expected, expected_from = from_metadata, METADATA_FILE
+        lost = {}
+        for name, n in (expected or {}).items():
+            have = topics[name].count if name in topics else 0
+            if n > have:
+                lost[name] = n - have
+        return BagSummary(
+            topics,
+            s.start_ns or 0,
+            s.end_ns,
+            s.complete,
+            self.file,
+            s.size,
+            len(s.chunks),
+            s.compression,
+            chunks_damaged=s.chunks_damaged,
+            damage=[d.describe(topic_of) for d in s.damage],
+            lost=lost,
+            expected_from=expected_from,
+            tail_bytes=s.tail_bytes,
+            unverified_chunks=s.unverified_chunks,
+        )
 
     def require_topics(self, topics: Sequence[str] | None) -> list[str]:
         """``topics`` (every topic of the bag when None), each checked to be in the bag."""
@@ -231,27 +201,76 @@ class BagReader:
             )
         return list(topics)
 
-    def messages(self, topics: Sequence[str] | None = None, start_ns: int | None = None) -> Iterator[BagMessage]:
-        """Messages in log-time order (ties in file order), optionally only some topics, from a time on."""
-        wanted = set(self.require_topics(topics))
-        with self._open_stream() as f:
-            if self.summary.complete:
-                try:
-                    it = SeekingReader(f).iter_messages(topics=sorted(wanted), start_time=start_ns, log_time_order=True)
-                    for _schema, ch, msg in it:
-                        topic, type_name = self._channel_topic[ch.id]  # every channel has its schema: see _scan
-                        yield BagMessage(topic, type_name, msg.data, msg.log_time, msg.publish_time, msg.sequence)
-                except MCAP_ERRORS as exc:
-                    raise BagError(f"{self.file}: corrupt MCAP: {exc}") from None
-                return
-            # After a crash there is no index: read linearly, then order by log time.
-            msgs = []
-            for rec in self._records(f):
-                if isinstance(rec, Message) and rec.channel_id in self._channel_topic:
-                    topic, type_name = self._channel_topic[rec.channel_id]
-                    if topic in wanted and (start_ns is None or rec.log_time >= start_ns):
-                        msgs.append(
-                            BagMessage(topic, type_name, rec.data, rec.log_time, rec.publish_time, rec.sequence)
-                        )
-            msgs.sort(key=lambda mm: mm.log_time_ns)
-            yield from msgs
+    def messages(
+        self,
+        topics: Sequence[str] | None = None,
+        start_ns: int | None = None,
+        on_damage: Callable[[str], None] | None = None,
+    ) -> Iterator[BagMessage]:
+        """Messages in log-time order (ties in file order), optionally only some topics, from a
+        time on: merged chunk by chunk, each chunk read (and its CRC checked) again as its turn
+        comes. A chunk that no longer checks out (the file changed since it was opened) is
+        skipped, added to ``summary.damage`` and passed to ``on_damage``."""
+        wanted_topics = set(self.require_topics(topics))
+        wanted = {cid for cid, (topic, _type) in self._channel_topic.items() if topic in wanted_topics}
+        first = -1 if start_ns is None else start_ns
+        # Each item: (log time, kind, file offset, index in chunk, payload); a chunk (kind 0) is
+        # opened when its first time comes up, before messages of that time (kind 1).
+        heap: list[tuple[int, int, int, int, Any]] = [
+            (ref.start_ns, 0, ref.offset, 0, ref)
+            for ref in self.scan.chunks
+            if ref.end_ns >= first and wanted.intersection(ref.counts)
+        ]
+        heap += [
+            (msg.log_time, 1, offset, 0, msg)
+            for offset, msg in self.scan.loose
+            if msg.channel_id in wanted and msg.log_time >= first
+        ]
+        heapq.heapify(heap)
+        while heap:
+            _t, kind, offset, _i, item = heapq.heappop(heap)
+            if kind == 0:
+                for i, msg in enumerate(self._chunk_messages(item, on_damage)):
+                    if msg.channel_id in wanted and msg.log_time >= first:
+                        heapq.heappush(heap, (msg.log_time, 1, offset, i, msg))
+                continue
+            msg = item
+            topic, type_name = self._channel_topic[msg.channel_id]
+            yield BagMessage(topic, type_name, msg.data, msg.log_time, msg.publish_time, msg.sequence)
+
+    def _chunk_messages(self, ref: ChunkRef, on_damage: Callable[[str], None] | None) -> list[Message]:
+        try:
+            return read_chunk(self.file, ref).messages
+        except (Bad, OSError) as exc:
+            lost = dict(ref.counts)
+            topic_of = {cid: topic for cid, (topic, _type) in self._channel_topic.items()}
+            line = Damage(ref.offset, f"chunk {ref.index} at offset {ref.offset}", f"{exc}; skipped", lost)
+            text = line.describe(topic_of)
+            self.summary.damage.append(text)
+            if on_damage is not None:
+                on_damage(f"{self.file}: {text}")
+            return []
+
+
+def scan_bag_file(file: Path) -> Scan:
+    """The walked file, refused unless it is an MCAP file of the ros2 profile."""
+    s = scan(file)
+    if s.header.profile != PROFILE:
+        raise BagError(f"{file}: MCAP profile {s.header.profile!r}, not {PROFILE!r} (not a rosbag2 bag)")
+    return s
+
+
+def metadata_counts(info: dict[str, Any]) -> dict[str, int] | None:
+    """Messages per topic as metadata.yaml counts them (None when it does not say)."""
+    entries = info.get("topics_with_message_count")
+    if not isinstance(entries, list):
+        return None
+    out: dict[str, int] = {}
+    for e in entries:
+        meta = e.get("topic_metadata") if isinstance(e, dict) else None
+        name = meta.get("name") if isinstance(meta, dict) else None
+        count = e.get("message_count") if isinstance(e, dict) else None
+        if not isinstance(name, str) or not isinstance(count, int):
+            return None
+        out[name] = count
+    return out

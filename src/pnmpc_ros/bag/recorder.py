@@ -6,6 +6,10 @@ publishers offer (reliable only if every publisher is; transient local likewise)
 time is the receive time, the publish time is the sender's source timestamp. Callbacks
 only queue; a writer thread adds to the bag, cuts a chunk when it is full or a second old,
 and flushes it to disk with ``metadata.yaml``, so a SIGKILL costs at most that chunk.
+
+A write that fails (a full disk) stops the recorder at once: the error, naming the bag and the
+OS error, goes to stderr, the exit status is 1, and the bag keeps what reached the disk (it
+reads up to its last whole chunk; ``pnmpc bag reindex`` gives it its summary).
 """
 
 from __future__ import annotations
@@ -72,6 +76,7 @@ class Recorder(Node):
         self.subscribed: dict[str, str] = {}  # topic -> type
         self._stop = threading.Event()
         self._error: BaseException | None = None
+        self.failed = threading.Event()  # the writer thread has stopped on an error
         self._thread = threading.Thread(target=self._write_loop, name="bag-writer", daemon=True)
         self._thread.start()
         self._discover()
@@ -150,16 +155,25 @@ class Recorder(Node):
                 if stopping:
                     return
                 time.sleep(0.005)
-        except BaseException as exc:  # a full disk, say: reported by stop()
+        except BaseException as exc:  # a full disk, say: the main loop sees failed, stop() reports it
             self._error = exc
+            self.failed.set()
 
     def stop(self) -> dict[str, int]:
-        """Write what is queued, then the summary; the counts per topic."""
+        """Write what is queued, then the summary; the counts per topic. After a failed write, the
+        file is let go without its summary and the error raised."""
         self._stop.set()
         self._thread.join()
         if self._error is not None:
+            self.writer.abort()
+            if isinstance(self._error, BagError):
+                raise self._error
             raise BagError(f"bag {self.writer.path}: writing failed: {self._error}") from self._error
-        self.writer.close()
+        try:
+            self.writer.close()
+        except BagError:
+            self.writer.abort()
+            raise
         return self.writer.counts
 
 
@@ -240,7 +254,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     t0 = time.monotonic()
     status = 0
     try:
-        while not stop.is_set():
+        while not stop.is_set() and not rec.failed.is_set():
             executor.spin_once(timeout_sec=0.05)
             # Said once: every named topic subscribed, or (recording everything) the first ones,
             # given half a second of discovery. Scripts and tests wait for this line.
@@ -256,7 +270,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         try:
             counts = rec.stop()
         except BagError as exc:
-            print(f"pnmpc record: error: {exc}", file=sys.stderr)
+            print(f"pnmpc record: error: {exc}; recording stopped", file=sys.stderr, flush=True)
             counts, status = {}, 1
         if rec.missing:
             print(f"pnmpc record: never saw a publisher of {', '.join(rec.missing)}", file=sys.stderr)
