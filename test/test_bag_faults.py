@@ -326,7 +326,7 @@ def test_a_flipped_byte_anywhere_is_named_by_info_plot_and_replay(run_bag, procs
         else:
             assert codes == (1, 1, 1), (flip.label, [p.stderr for p in (info, plot, replay)])
             lost = flip.chunk.messages if flip.expect == "chunk" and flip.chunk is not None else 0
-            said = f"[{lost} lost] " + _warning_about(info, flip)
+            said = _warning_about(info, flip)
             for p in (info, plot, replay):
                 line = _warning_about(p, flip)
                 assert f"{lost} messages lost" in line if lost else "no message lost" in line, (flip.label, line)
@@ -335,7 +335,8 @@ def test_a_flipped_byte_anywhere_is_named_by_info_plot_and_replay(run_bag, procs
             assert (tmp_path / f"plot{i}" / "metrics.json").is_file(), (flip.label, plot.stderr)
         outcome[flip.expect] = outcome.get(flip.expect, 0) + 1
         what = said.split(f"{source.name}: ", 1)[-1]
-        print(f"  {flip.offset:7d}  {flip.label:<38} exit {codes}: {what[:110]}")
+        lost_now = lay.messages - json.loads(info.stdout)["messages"] if info.returncode == 1 else "-"
+        print(f"  {flip.offset:7d}  {flip.label:<38} exit {codes}, lost {lost_now}: {what[:100]}")
     print(f"outcomes: {outcome}")
     assert len(flips) >= 20
 

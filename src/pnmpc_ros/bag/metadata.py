@@ -107,7 +107,12 @@ def read_metadata_yaml(path: Path) -> Any:
     except UnicodeDecodeError:
         raise BagError(f"{path}: not UTF-8 text") from None
     except yaml.YAMLError as exc:
-        raise BagError(f"{path}: not valid YAML: {' '.join(str(exc).split())}") from None
+        raise BagError(f"{path}: not valid YAML: {_yaml_error(exc)}") from None
+
+
+def _yaml_error(exc: yaml.YAMLError) -> str:
+    """PyYAML's message on one line, without its '<unicode string>' for a name (the caller names the file)."""
+    return " ".join(str(exc).replace('in "<unicode string>", ', "at ").split())
 
 
 def qos_yaml(profiles: Sequence[dict[str, Any]]) -> str:
@@ -125,7 +130,7 @@ def parse_qos_yaml(text: str | list, where: str) -> list[dict[str, Any]]:
     try:
         data = text if isinstance(text, list) else (load_yaml(text) if text else [])
     except yaml.YAMLError as exc:
-        raise BagError(f"{where}: offered_qos_profiles is not YAML: {' '.join(str(exc).split())}") from None
+        raise BagError(f"{where}: offered_qos_profiles is not YAML: {_yaml_error(exc)}") from None
     if not isinstance(data, list) or not all(isinstance(p, dict) for p in data):
         raise BagError(f"{where}: offered_qos_profiles is not a list of QoS profiles")
     return data
