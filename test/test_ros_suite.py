@@ -213,7 +213,7 @@ def test_parameters_can_be_read_and_weights_and_gains_changed_while_running(proc
         (topo.CONTROLLER, "variant:=lqr", "parameter variant: must be one of"),
         (topo.CONTROLLER, "gains.zeta:=-1.0", "parameter gains.zeta: must be positive"),
         (topo.CONTROLLER, "realtime_priority:=120", "parameter realtime_priority: must be an integer 0-99"),
-        (topo.PLANT, "clock_every:=0", "parameter clock_every: must be an integer >= 1"),
+        (topo.PLANT, "clock_every:=0", "parameter clock_every: must be an integer 1-10000"),
         (topo.REFERENCE, "lookahead:=12", "parameter lookahead: must be an integer >= window_every + horizon + 1 = 21"),
     ],
 )
