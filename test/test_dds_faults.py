@@ -179,15 +179,9 @@ def test_bad_messages_over_dds_change_nothing_in_lockstep(tmp_path, procs, fuzz_
 
 def test_bad_messages_over_dds_leave_the_realtime_loop_running(tmp_path, procs, fuzz_file) -> None:
     out = tmp_path / "rt"
-    # --on-fault stay: under the flood the kinematics node (the one on the normal scheduler) may go
-    # a second without its status; the start script then reports it hung and exits 1 at the end,
-    # but the loop is to be seen running to the end, not stopped.
-    args = ("--mode", "realtime", "--duration", "0", "--on-fault", "stay")
+    args = ("--mode", "realtime", "--duration", "0")
     code, stderr, published = _run(procs, out, *args, fuzz=fuzz_file)
-    faults = re.findall(r"node (?:died|hung|lost): .*", stderr)
-    print(f"faults reported: {faults}")
-    assert code == (1 if faults else 0), stderr[-3000:]
-    assert all(" hung: " in f for f in faults), faults
+    assert code == 0, stderr[-3000:]
     assert "Traceback" not in stderr
     assert "node died" not in stderr
     refused = _refused(stderr)

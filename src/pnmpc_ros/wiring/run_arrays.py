@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -28,26 +29,86 @@ def run_topics(arm: str) -> dict[str, topo.Topic]:
     }
 
 
+#: What a message that cannot be used raises when it is parsed: MessageError from the parsers, the
+#: rest from fields a malformed message lacks or holds in the wrong form (an empty status list).
+UNUSABLE = (m.MessageError, ValueError, TypeError, IndexError, KeyError, AttributeError, OverflowError)
+
+
+def _by_stamp(seq: list[Any]) -> dict[int, list[Any]]:
+    """Every message of one topic, by its header stamp, in the order they came."""
+    out: dict[int, list[Any]] = {}
+    for msg in seq:
+        try:
+            ns = m.from_stamp(msg.header.stamp)
+        except UNUSABLE:
+            continue
+        out.setdefault(ns, []).append(msg)
+    return out
+
+
+def _first(candidates: list[Any], parse: Callable[[Any], Any]) -> Any | None:
+    """What ``parse`` makes of the first of ``candidates`` it can use (None if of none): a sample's
+    repeats and a message the plant refused (a malformed command with the same stamp) are skipped."""
+    for msg in candidates:
+        try:
+            return parse(msg)
+        except UNUSABLE:
+            continue
+    return None
+
+
+def _diag_values(msg: Any) -> dict[str, str]:
+    """The controller's status of a /diagnostics message, its numbers checked; ValueError if
+    it has none (an empty status list) or a number does not parse."""
+    ours = [st for st in msg.status if st.name == topo.CONTROLLER] or list(msg.status[:1])
+    if not ours:
+        raise ValueError("no status")
+    d = {kv.key: kv.value for kv in ours[0].values}
+    for k in ("solve_time_ms", "step_time_ms", *DIAG_FLOATS):
+        float(d.get(k, "nan"))
+    return d
+
+
 def run_arrays(model: RobotModel, msgs: dict[str, list[Any]], arm: str) -> tuple[dict[str, np.ndarray], int]:
-    """Arrays per sample (every sample whose messages are all there, matched by stamp; a
-    repeated sample counts once), and how many samples were incomplete."""
+    """Arrays per sample (every sample whose messages are all there and usable, matched by
+    stamp; a repeated sample counts once, and of several messages for one stamp the first usable
+    one is taken), and how many samples were incomplete (a /joint_states stamp left out because
+    a message is missing or none of its messages could be used)."""
     lay = model.layout
-    rec: dict[str, dict[int, Any]] = {}
-    for key, seq in msgs.items():
-        rec[key] = {}
-        for msg in seq:
-            rec[key].setdefault(m.from_stamp(msg.header.stamp), msg)
-    rec["diag"] = {k: {kv.key: kv.value for kv in msg.status[0].values} for k, msg in rec.get("diag", {}).items()}
+    rec = {key: _by_stamp(seq) for key, seq in msgs.items()}
     stamps = sorted(rec.get("js", {}))
     # The reference comes as windows; each point is stamped by its window (overlapping windows
     # hold the same values for a sample: they are computed from its integer stamp).
     refs: dict[int, tuple[np.ndarray, np.ndarray]] = {}
     for start in sorted(rec.get("ref", {})):
-        msg = rec["ref"][start]
-        mu, mud, _ = m.parse_reference(lay, msg)
-        refs.update((ns, (mu[j], mud[j])) for j, ns in enumerate(m.reference_stamps(msg)))
-    need = ("odom", "ee", "contact", "cmd", "diag")
-    full = [ns for ns in stamps if ns in refs and all(ns in rec.get(k, {}) for k in need)]
+        for msg in rec["ref"][start]:
+            try:
+                mu, mud, _ = m.parse_reference(lay, msg)
+                points = m.reference_stamps(msg)
+            except UNUSABLE:
+                continue
+            refs.update((ns, (mu[j], mud[j])) for j, ns in enumerate(points))
+            break
+
+    def sample(ns: int) -> dict[str, Any] | None:
+        """One sample's values, or None if a message is missing or unusable."""
+        if ns not in refs:
+            return None
+        got: dict[str, Any] = {}
+        for key in ("odom", "ee", "contact", "cmd", "diag"):
+            if not rec.get(key, {}).get(ns):
+                return None
+        got["state"] = _first(
+            [(js, od) for js in rec["js"][ns] for od in rec["odom"][ns]],
+            lambda pair: m.state_from_msgs(lay, pair[0], pair[1]),
+        )
+        got["tau"] = _first(rec["cmd"][ns], lambda msg: m.parse_command(lay, msg))
+        got["diag"] = _first(rec["diag"][ns], _diag_values)
+        p, f = rec["ee"][ns][0].pose.position, rec["contact"][ns][0].wrench.force
+        got["ee"], got["force"] = [p.x, p.y, p.z], [f.x, f.y, f.z]
+        return None if any(v is None for v in got.values()) else got
+
+    full = [(ns, s) for ns in stamps if (s := sample(ns)) is not None]
     pos = lay.ee_position_slice(lay.arm_index(arm))
     out: dict[str, list[Any]] = {
         k: []
@@ -67,18 +128,16 @@ def run_arrays(model: RobotModel, msgs: dict[str, list[Any]], arm: str) -> tuple
             *DIAG_FLOATS,
         )
     }
-    for ns in full:
-        q, v = m.state_from_msgs(lay, rec["js"][ns], rec["odom"][ns])
+    for ns, s in full:
+        q, v = s["state"]
         mu_r, mud_r = refs[ns]
-        p = rec["ee"][ns].pose.position
-        f = rec["contact"][ns].wrench.force
-        d = rec["diag"][ns]
+        d = s["diag"]
         out["t"].append(ns * 1e-9)
         out["q"].append(q)
         out["v"].append(v)
-        out["tau"].append(m.parse_command(lay, rec["cmd"][ns]))
-        out["contact_force"].append([f.x, f.y, f.z])
-        out["ee_position"].append([p.x, p.y, p.z])
+        out["tau"].append(s["tau"])
+        out["contact_force"].append(s["force"])
+        out["ee_position"].append(s["ee"])
         out["ee_reference"].append(mu_r[pos])
         out["ee_velocity_reference"].append(mud_r[pos])
         out["fallback"].append(d.get("fallback") == "True")
