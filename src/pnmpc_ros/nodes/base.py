@@ -67,7 +67,6 @@ class Rejections:
 
     def __init__(self, log: Logger | None = None, now: Callable[[], float] = time.monotonic) -> None:
         self.counts: dict[tuple[str, str], int] = {}
-        self.last: dict[tuple[str, str], str] = {}
         self._logged_at: dict[tuple[str, str], float] = {}
         self.log = log if log is not None else logging.getLogger("pnmpc")
         self.now = now
@@ -75,7 +74,6 @@ class Rejections:
     def refuse(self, topic: str, reason: str, detail: str) -> None:
         key = (topic, reason)
         self.counts[key] = self.counts.get(key, 0) + 1
-        self.last[key] = detail
         t = self.now()
         if t - self._logged_at.get(key, -math.inf) >= REJECTION_LOG_PERIOD_S:
             self._logged_at[key] = t

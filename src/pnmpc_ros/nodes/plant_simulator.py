@@ -73,7 +73,6 @@ class PlantLogic(SampleLogic):
         self.now = now
         self.log = log if log is not None else logging.getLogger(topo.PLANT)
         self.rejections = Rejections(self.log, now)
-        self.plant_limits: np.ndarray = plant.tau_limits
         ratio = Ts / plant.timestep
         self.n_sub = round(ratio)
         if abs(ratio - self.n_sub) > 1e-9 or self.n_sub < 1:
@@ -217,7 +216,7 @@ class PlantLogic(SampleLogic):
                 self.plant.set_command(np.zeros_like(self.tau))
             else:
                 q, v = meas.q(), meas.v()
-                self.plant.set_command(safe_damping_torque(self.inertia(q), v, self.plant_limits))
+                self.plant.set_command(safe_damping_torque(self.inertia(q), v, self.plant.tau_limits))
         else:
             self.plant.set_command(self.tau)
         try:
