@@ -25,8 +25,11 @@ import numpy as np
 from pnmpc_core.description import BASE_LINK, RobotDescription
 from pnmpc_core.settings import check_range, load_settings
 from pnmpc_core.urdf import PAYLOAD_LINK, build_urdf
+from pnmpc_core.urdf_import import plant_urdf
 
 from .errors import PlantError
+
+_log = logging.getLogger("plant_sim")
 
 _CONTACT_BIT = 2  # geoms with this contype/conaffinity bit are the only ones that touch
 
@@ -174,8 +177,19 @@ def _rotation_wxyz(qw: np.ndarray) -> np.ndarray:
 
 
 def build_spec(description: RobotDescription, settings: PlantSettings, joint_order: Sequence[str]) -> mujoco.MjSpec:
-    """The MuJoCo model of the description, ready to compile; actuators in tau's order."""
-    spec = mujoco.MjSpec.from_string(build_urdf(description))
+    """The MuJoCo model of the description, ready to compile; actuators in tau's order.
+
+    Meshes MuJoCo cannot load (DAE) are left out, with a warning: they are looks only, the
+    dynamics come from the URDF's ``<inertial>``, and only the declared contact collides.
+    """
+    urdf, skipped = plant_urdf(build_urdf(description))
+    if skipped:
+        _log.warning(
+            "the plant leaves out %d mesh(es) MuJoCo cannot load (dynamics come from <inertial>): %s",
+            len(skipped),
+            ", ".join(sorted(set(skipped))),
+        )
+    spec = mujoco.MjSpec.from_string(urdf)
     spec.modelname = "pnmpc_plant"
     spec.option.gravity = [0.0, 0.0, 0.0]
     spec.option.timestep = settings.timestep_s
@@ -255,13 +269,13 @@ def build_spec(description: RobotDescription, settings: PlantSettings, joint_ord
             ctrllimited=mujoco.mjtLimited.mjLIMITED_TRUE,
             ctrlrange=[-limits[6 + k], limits[6 + k]],
         )
-    for j in spec.joints:  # the URDF's +-2 pi stops never bind in free flight; keep the dynamics pure
-        if j.type == mujoco.mjtJoint.mjJNT_HINGE:
+    for j in spec.joints:  # the URDF's stops never bind in free flight; keep the dynamics pure
+        if j.type in (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE):
             j.limited = mujoco.mjtLimited.mjLIMITED_FALSE
+            # A URDF's <dynamics damping friction> is not in Pinocchio's model: the plant is the same rigid bodies.
+            j.damping = np.zeros_like(j.damping)
+            j.frictionloss = 0.0
     return spec
-
-
-_log = logging.getLogger("plant_sim")
 
 
 def _mujoco_warning(text: str) -> None:

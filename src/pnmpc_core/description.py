@@ -21,12 +21,14 @@ import math
 import re
 import sys
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from .settings import SettingsValueError, check_each, check_range, load_settings
+from .errors import PnmpcError
+from .settings import SettingsValueError, check_each, check_range, from_mapping, load_settings, load_yaml
+from .urdf_import import UrdfTree, read_tree
 
 Vec3 = tuple[float, float, float]
 
@@ -139,37 +141,101 @@ class Placement:
 
 
 @dataclass(frozen=True)
+class UrdfArm:
+    """An arm from a URDF file: the chain from ``root_link`` (default the file's root) to ``ee_link``.
+
+    ``file`` is a path (relative to the robot YAML's folder), a ``file://`` or a ``package://``
+    URI. Torque limits come from each joint's ``<limit effort>``; ``torque_limits_nm`` overrides
+    them by the URDF's joint name, each in (0, 1e5] N m. See :mod:`pnmpc_core.urdf_import` for
+    what is checked and what is copied.
+    """
+
+    file: str
+    ee_link: str
+    root_link: str = ""
+    torque_limits_nm: dict[str, float] = field(default_factory=dict)
+    tree: UrdfTree = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        tree = read_tree(self.file, root_link=self.root_link, ee_link=self.ee_link, relative_to=Path.cwd())
+        object.__setattr__(self, "tree", tree)
+        names = [j.name for j in tree.chain]
+        if not names:
+            raise SettingsValueError(
+                "ee_link", f"{tree.file}: the path from {tree.root!r} to {self.ee_link!r} has no movable joint"
+            )
+        if len(names) > JOINTS_MAX:
+            raise SettingsValueError("ee_link", f"{tree.file}: at most {JOINTS_MAX} joints per arm, got {len(names)}")
+        for name, limit in self.torque_limits_nm.items():
+            if name not in names:
+                raise SettingsValueError(
+                    f"torque_limits_nm.{name}", f"no joint {name!r} on the arm's path in {tree.file} (joints: {names})"
+                )
+            _check_positive(f"torque_limits_nm.{name}", (limit,), TORQUE_MAX_NM, "N m")
+        for j in tree.chain:
+            if j.name not in self.torque_limits_nm:
+                if j.effort is None:
+                    raise SettingsValueError(
+                        "torque_limits_nm",
+                        f"{tree.file}: joint {j.name!r} has no positive <limit effort>: give torque_limits_nm.{j.name}",
+                    )
+                _check_positive(f"<limit effort> of {j.name!r} in {tree.file}", (j.effort,), TORQUE_MAX_NM, "N m")
+
+    def torque_limits(self) -> list[float]:
+        out = []
+        for j in self.tree.chain:
+            limit = self.torque_limits_nm.get(j.name, j.effort)
+            assert limit is not None  # checked in __post_init__
+            out.append(limit)
+        return out
+
+
+@dataclass(frozen=True)
 class Arm:
     """One serial arm: mounted on the spacecraft, ending in the frame ``<name>_ee``.
 
-    1-32 joints; end-effector offset within +-100 m; initial angles within the joints' limits.
+    Either the paper's prisms (``joints``, 1-32 of them) or a URDF (``urdf``; its links and
+    joints are named ``<name>_<urdf name>``). The end effector is the last link (or the URDF's
+    ``ee_link``) plus ``ee_offset_m``, within +-100 m. The initial angles are given
+    (``initial_q_rad``, within the joints' limits) or solved for by inverse kinematics from
+    ``initial_ee_pose``, the end effector's pose in the spacecraft's frame.
     """
 
     name: str
     mount: Placement
-    joints: tuple[Joint, ...]
-    ee_offset_m: Vec3
-    initial_q_rad: tuple[float, ...]
+    joints: tuple[Joint, ...] = ()
+    ee_offset_m: Vec3 = (0.0, 0.0, 0.0)
+    initial_q_rad: tuple[float, ...] | None = None
+    urdf: UrdfArm | None = None
+    initial_ee_pose: Placement | None = None
 
     def __post_init__(self) -> None:
         if not _NAME.match(self.name):
             raise SettingsValueError("name", f"must match {_NAME.pattern}, got {self.name!r}")
-        if not self.joints:
-            raise SettingsValueError("joints", "an arm needs at least one joint")
+        if self.urdf is not None and self.joints:
+            raise SettingsValueError("joints", "give joints (the paper's prisms) or urdf, not both")
+        if self.urdf is None and not self.joints:
+            raise SettingsValueError("joints", "an arm needs at least one joint (or a urdf)")
         if len(self.joints) > JOINTS_MAX:
             raise SettingsValueError("joints", f"at most {JOINTS_MAX} joints per arm, got {len(self.joints)}")
         check_each("ee_offset_m", self.ee_offset_m, LENGTH_MAX_M, unit="m")
-        if len(self.initial_q_rad) != len(self.joints):
-            raise SettingsValueError(
-                "initial_q_rad", f"has {len(self.initial_q_rad)} values for {len(self.joints)} joints"
-            )
-        for k, (q, j) in enumerate(zip(self.initial_q_rad, self.joints, strict=True)):
-            if abs(q) > j.position_limit_rad:
-                raise SettingsValueError(f"initial_q_rad[{k}]", f"{q} is outside +-{j.position_limit_rad}")
+        if self.initial_q_rad is None:
+            if self.initial_ee_pose is None:
+                raise SettingsValueError(
+                    "initial_q_rad", "missing value (or give initial_ee_pose to solve for it by inverse kinematics)"
+                )
+            return
+        if self.initial_ee_pose is not None:
+            raise SettingsValueError("initial_ee_pose", "give initial_q_rad or initial_ee_pose, not both")
+        if len(self.initial_q_rad) != self.dof:
+            raise SettingsValueError("initial_q_rad", f"has {len(self.initial_q_rad)} values for {self.dof} joints")
+        for k, (q, (lo, hi)) in enumerate(zip(self.initial_q_rad, self.position_limits(), strict=True)):
+            if not lo <= q <= hi:
+                raise SettingsValueError(f"initial_q_rad[{k}]", f"{q} is outside [{lo}, {hi}]")
 
     @property
     def dof(self) -> int:
-        return len(self.joints)
+        return len(self.urdf.tree.chain) if self.urdf is not None else len(self.joints)
 
     @property
     def ee_frame(self) -> str:
@@ -177,32 +243,72 @@ class Arm:
 
     def joint_name(self, k: int) -> str:
         """URDF name of joint ``k`` (0-based); the paper numbers joints from 1."""
+        if self.urdf is not None:
+            return f"{self.name}_{self.urdf.tree.chain[k].name}"
         return f"{self.name}_joint_{k + 1}"
 
     def link_name(self, k: int) -> str:
         return f"{self.name}_link_{k + 1}"
 
+    def position_limits(self) -> list[tuple[float, float]]:
+        """(lower, upper) of every joint, rad (or m for a prismatic URDF joint)."""
+        if self.urdf is not None:
+            return [(j.lower, j.upper) for j in self.urdf.tree.chain]
+        return [(-j.position_limit_rad, j.position_limit_rad) for j in self.joints]
+
+    def torque_limits(self) -> list[float]:
+        if self.urdf is not None:
+            return self.urdf.torque_limits()
+        return [j.torque_limit_nm for j in self.joints]
+
+    def link_names(self) -> list[str]:
+        """Every link this arm adds to the merged URDF, end-effector frame included."""
+        if self.urdf is not None:
+            own = [f"{self.name}_{el.get('name')}" for el in self.urdf.tree.links]
+        else:
+            own = [self.link_name(k) for k in range(self.dof)]
+        return [*own, self.ee_frame]
+
+
+@dataclass(frozen=True)
+class UrdfBase:
+    """The spacecraft from a URDF: ``root_link`` (default the file's root) becomes ``base_link``,
+    the free flyer; every link below it comes along rigidly (movable joints are locked), named
+    ``base_<urdf name>``."""
+
+    file: str
+    root_link: str = ""
+    tree: UrdfTree = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(
+            self, "tree", read_tree(self.file, root_link=self.root_link, ee_link=None, relative_to=Path.cwd())
+        )
+
 
 @dataclass(frozen=True)
 class Spacecraft:
-    """The chaser: a free-flying prism actuated by body-fixed force and torque.
+    """The chaser: a free-flying prism (or a URDF's root link) actuated by body-fixed force and torque.
 
     Force limit in (0, 1e5] N and torque limit in (0, 1e5] N m per axis; initial position
     within +-100 m and Euler 1-3-2 angles within +-4 pi rad.
     """
 
-    body: Body
+    body: Body | None = None
     force_limit_n: float = 100.0
     torque_limit_nm: float = 50.0
     initial_position_m: Vec3 = (0.0, 0.0, 0.0)
     initial_euler132_rad: Vec3 = (0.0, 0.0, 0.0)
+    urdf: UrdfBase | None = None
 
     def __post_init__(self) -> None:
         _check_positive("force_limit_n", (self.force_limit_n,), FORCE_MAX_N, "N")
         _check_positive("torque_limit_nm", (self.torque_limit_nm,), TORQUE_MAX_NM, "N m")
         check_each("initial_position_m", self.initial_position_m, LENGTH_MAX_M, unit="m")
         check_each("initial_euler132_rad", self.initial_euler132_rad, ANGLE_MAX_RAD, unit="rad (4 pi)")
-        if any(c != 0.0 for c in self.body.com_m):
+        if (self.body is None) == (self.urdf is None):
+            raise SettingsValueError("body", "give body (the paper's prism) or urdf (a base from a URDF), one of them")
+        if self.body is not None and any(c != 0.0 for c in self.body.com_m):
             raise SettingsValueError("body.com_m", "the spacecraft frame is its centre of mass: use [0, 0, 0]")
 
 
@@ -235,6 +341,14 @@ class RobotDescription:
         for i, n in enumerate(names):
             if n in names[:i]:
                 raise SettingsValueError(f"arms[{i}].name", f"duplicate arm name {n!r}")
+        seen: dict[str, str] = {}
+        for i, a in enumerate(self.arms):
+            for link in a.link_names():
+                if link in seen or link == BASE_LINK:
+                    raise SettingsValueError(
+                        f"arms[{i}].name", f"link {link!r} of arm {a.name!r} is also {seen.get(link, 'the base')}'s"
+                    )
+                seen[link] = f"arm {a.name!r}"
         if self.payload is not None:
             allowed = [BASE_LINK] + [a.ee_frame for a in self.arms]
             if self.payload.attached_to not in allowed:
@@ -269,14 +383,31 @@ class RobotDescription:
     def torque_limits(self, joint_order: Sequence[str] | None = None) -> np.ndarray:
         """Limits on tau: base force (3), base torque (3), then the joints in ``joint_order``."""
         sc = self.spacecraft
-        by_name = {a.joint_name(k): j.torque_limit_nm for a in self.arms for k, j in enumerate(a.joints)}
+        by_name = {a.joint_name(k): lim for a in self.arms for k, lim in enumerate(a.torque_limits())}
         order = self.joint_names() if joint_order is None else joint_order
         return np.array([sc.force_limit_n] * 3 + [sc.torque_limit_nm] * 3 + [by_name[n] for n in order])
 
 
 def load_robot_description(path: str | Path) -> RobotDescription:
-    """Load and validate ``config/robot.yaml`` (or a variant)."""
-    return load_settings(RobotDescription, path)
+    """Load and validate ``config/robot.yaml`` (or a variant).
+
+    A URDF's relative ``file`` is taken relative to the YAML file's folder.
+    """
+    data = load_yaml(path)
+    if not isinstance(data, dict):
+        return load_settings(RobotDescription, path)  # its own message for an empty or odd file
+    here = Path(path).resolve().parent
+    parts = [data.get("spacecraft")] + (data["arms"] if isinstance(data.get("arms"), list) else [])
+    for part in parts:
+        urdf = part.get("urdf") if isinstance(part, dict) else None
+        if isinstance(urdf, dict) and isinstance(urdf.get("file"), str):
+            f = urdf["file"]
+            if not f.startswith(("package://", "file://")) and not Path(f).is_absolute():
+                urdf["file"] = str(here / f)
+    try:
+        return from_mapping(RobotDescription, data, source=str(path))
+    except SettingsValueError as exc:  # raised outside a dataclass's checks: not expected
+        raise PnmpcError(f"{path}: {exc.key}: {exc.message}") from None
 
 
 def default_config_dir() -> Path:

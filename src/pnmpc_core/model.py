@@ -27,6 +27,7 @@ import pinocchio as pin
 from . import euler
 from .description import BASE_LINK, RobotDescription, load_robot_description
 from .errors import PnmpcError
+from .ik import solve_arm_ik
 from .urdf import build_urdf
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -91,21 +92,46 @@ class RobotModel:
         self.ee_frames = tuple(m.getFrameId(a.ee_frame) for a in description.arms)
         self.torque_limits = description.torque_limits(self.layout.joint_names)
         self.total_mass = float(pin.computeTotalMass(m))
+        self._q0 = self._initial_configuration()
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> RobotModel:
         return cls(load_robot_description(path))
 
-    def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """(q, v) of the description: initial base pose and arm angles, at rest."""
+    def _initial_configuration(self) -> np.ndarray:
         sc = self.description.spacecraft
         q = pin.neutral(self.pin_model)
         q[0:3] = sc.initial_position_m
         R = euler.rotation_from_euler132(np.asarray(sc.initial_euler132_rad))
         q[3:7] = pin.Quaternion(R).coeffs()
-        for arm, sl in zip(self.description.arms, self.layout.arm_q, strict=True):
-            q[sl] = arm.initial_q_rad
-        return q, np.zeros(self.layout.n_v)
+        base = pin.SE3(R, np.asarray(sc.initial_position_m, dtype=float))
+        for i, (arm, sl) in enumerate(zip(self.description.arms, self.layout.arm_q, strict=True)):
+            if arm.initial_q_rad is not None:
+                q[sl] = arm.initial_q_rad
+                continue
+            pose = arm.initial_ee_pose
+            assert pose is not None  # the description holds one of the two
+            target = base * pin.SE3(pin.rpy.rpyToMatrix(np.asarray(pose.rpy_rad)), np.asarray(pose.xyz_m, dtype=float))
+            q = solve_arm_ik(
+                self.pin_model,
+                q,
+                self.ee_frames[i],
+                sl,
+                self.layout.arm_v[i],
+                target,
+                arm.position_limits(),
+                what=f"arms[{i}].initial_ee_pose (arm {arm.name!r})",
+            )
+        return q
+
+    def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """(q, v) of the description: initial base pose and arm angles (given or by IK), at rest."""
+        return self._q0.copy(), np.zeros(self.layout.n_v)
+
+    @property
+    def has_null_space(self) -> bool:
+        """Whether J (n_task x n_v) leaves joint motion that the task does not see (n_v > n_task)."""
+        return self.layout.n_v > self.layout.n_task
 
     def create_workspace(self) -> Workspace:
         return Workspace(self)

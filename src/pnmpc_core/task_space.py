@@ -63,7 +63,8 @@ def task_dynamics(model: RobotModel, ws: Workspace, q: np.ndarray, v: np.ndarray
     Lambda = np.linalg.inv(Lambda_inv)
     Lambda = 0.5 * (Lambda + Lambda.T)
     Jbar = JMinv.T @ Lambda
-    N = ws.eye_v - Jbar @ J
+    # With as many task coordinates as joints (a 6-DoF arm alone) there is no self-motion: N = 0.
+    N = ws.eye_v - Jbar @ J if model.has_null_space else np.zeros_like(ws.eye_v)
     CJbar = C @ Jbar
     Gamma = Jbar.T @ CJbar - Lambda @ (Jdot @ Jbar)
     eta_N = Lambda @ ((JMinv @ C - Jdot) @ (N @ v))

@@ -1,9 +1,10 @@
 """The one URDF: generated from the :class:`RobotDescription`, used by Pinocchio, MuJoCo
 and ``/robot_description``. No geometry is written anywhere else.
 
-Frames: ``base_link`` is the spacecraft's centre of mass; arm ``a`` has joints
-``a_joint_1..n``, links ``a_link_1..n`` and the end-effector frame ``a_ee``; the payload
-is the link ``payload``. Every prism of the paper is a box visual and collision.
+Frames: ``base_link`` is the spacecraft's centre of mass (or a base URDF's root link); arm
+``a`` has joints ``a_joint_1..n``, links ``a_link_1..n`` (or a URDF's, each named
+``a_<name>``, its root fixed to the base at the mount) and the end-effector frame ``a_ee``;
+the payload is the link ``payload``. Every prism of the paper is a box visual and collision.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from .description import BASE_LINK, Body, RobotDescription
+from .urdf_import import append_tree
 
 PAYLOAD_LINK = "payload"
 
@@ -76,9 +78,21 @@ def build_urdf(desc: RobotDescription, *, name: str = "pnmpc_space_robot") -> st
         inertiafromgeom="false",
         autolimits="true",
     )
-    _link(robot, BASE_LINK, desc.spacecraft.body, "0.75 0.75 0.78 1")
+    sc = desc.spacecraft
+    if sc.urdf is not None:
+        append_tree(robot, sc.urdf.tree, {sc.urdf.tree.root: BASE_LINK}, "base_")
+    else:
+        _link(robot, BASE_LINK, sc.body, "0.75 0.75 0.78 1")
     colours = ["0.20 0.45 0.85 1", "0.85 0.35 0.20 1", "0.25 0.70 0.35 1", "0.60 0.30 0.75 1"]
     for a_idx, arm in enumerate(desc.arms):
+        if arm.urdf is not None:
+            # The mount places the URDF's root link on the base; the chain's names get the arm's prefix.
+            tree, prefix = arm.urdf.tree, f"{arm.name}_"
+            _fixed(robot, f"{arm.name}_mount", BASE_LINK, prefix + tree.root, arm.mount.xyz_m, arm.mount.rpy_rad)
+            append_tree(robot, tree, {}, prefix)
+            _link(robot, arm.ee_frame, None, "")
+            _fixed(robot, f"{arm.ee_frame}_joint", prefix + str(tree.ee), arm.ee_frame, arm.ee_offset_m)
+            continue
         parent = BASE_LINK
         for k, joint in enumerate(arm.joints):
             child = arm.link_name(k)

@@ -53,11 +53,12 @@ class KinematicsLogic(StateLogic):
         self.publish_outputs(ns, outputs)
 
     def markers(self, ns: int, q: np.ndarray) -> MarkerArray:
-        """The paper's prisms, posed at q, in the world frame."""
+        """The paper's prisms, posed at q, in the world frame (a URDF's links are in /robot_description)."""
         pm, data = self.model.pin_model, self.ws.data
         pin.framesForwardKinematics(pm, data, q)
         out = MarkerArray()
-        bodies = [(self.model.description.spacecraft.body, topo.BASE_FRAME)]
+        base = self.model.description.spacecraft.body
+        bodies = [] if base is None else [(base, topo.BASE_FRAME)]
         for arm in self.model.description.arms:
             bodies += [(j.link, arm.link_name(k)) for k, j in enumerate(arm.joints)]
         if self.model.description.payload is not None:
