@@ -198,7 +198,8 @@ class Arm:
     joints are named ``<name>_<urdf name>``). The end effector is the last link (or the URDF's
     ``ee_link``) plus ``ee_offset_m``, within +-100 m. The initial angles are given
     (``initial_q_rad``, within the joints' limits) or solved for by inverse kinematics from
-    ``initial_ee_pose``, the end effector's pose in the spacecraft's frame.
+    ``initial_ee_pose``, the end effector's pose in the spacecraft's frame (with both, the
+    given angles are where the solver starts).
     """
 
     name: str
@@ -225,8 +226,6 @@ class Arm:
                     "initial_q_rad", "missing value (or give initial_ee_pose to solve for it by inverse kinematics)"
                 )
             return
-        if self.initial_ee_pose is not None:
-            raise SettingsValueError("initial_ee_pose", "give initial_q_rad or initial_ee_pose, not both")
         if len(self.initial_q_rad) != self.dof:
             raise SettingsValueError("initial_q_rad", f"has {len(self.initial_q_rad)} values for {self.dof} joints")
         for k, (q, (lo, hi)) in enumerate(zip(self.initial_q_rad, self.position_limits(), strict=True)):

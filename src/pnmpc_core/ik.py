@@ -2,7 +2,8 @@
 
 Damped least squares on Pinocchio's frame Jacobian (the CLIK of Pinocchio's examples), the base
 held at its initial pose, the joints clamped to their limits each iteration. Deterministic:
-it starts at the middle of the joints' ranges, then from seeded random points in them.
+it starts at the given angles (or the middle of the joints' ranges), then from seeded random
+points in them.
 """
 
 from __future__ import annotations
@@ -27,9 +28,12 @@ def solve_arm_ik(
     target: pin.SE3,
     limits: list[tuple[float, float]],
     *,
+    start_given: bool = False,
     what: str,
 ) -> np.ndarray:
     """q with the joints of ``q_slice`` moved so that frame ``frame_id`` is at ``target`` (world).
+
+    The first start is q's own joints with ``start_given``, else the middle of their ranges.
 
     PnmpcError naming ``what`` (the config key) when no start reaches it within the limits.
     """
@@ -40,7 +44,10 @@ def solve_arm_ik(
     best = (np.inf, q)
     for attempt in range(RESTARTS):
         qk = q.copy()
-        qk[q_slice] = 0.5 * (lo + hi) if attempt == 0 else rng.uniform(lo, hi)
+        if attempt > 0:
+            qk[q_slice] = rng.uniform(lo, hi)
+        elif not start_given:
+            qk[q_slice] = 0.5 * (lo + hi)
         for _ in range(ITERATIONS):
             pin.framesForwardKinematics(pin_model, data, qk)
             iMd = data.oMf[frame_id].actInv(target)

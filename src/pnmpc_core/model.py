@@ -108,9 +108,9 @@ class RobotModel:
         for i, (arm, sl) in enumerate(zip(self.description.arms, self.layout.arm_q, strict=True)):
             if arm.initial_q_rad is not None:
                 q[sl] = arm.initial_q_rad
-                continue
             pose = arm.initial_ee_pose
-            assert pose is not None  # the description holds one of the two
+            if pose is None:
+                continue
             target = base * pin.SE3(pin.rpy.rpyToMatrix(np.asarray(pose.rpy_rad)), np.asarray(pose.xyz_m, dtype=float))
             q = solve_arm_ik(
                 self.pin_model,
@@ -120,6 +120,7 @@ class RobotModel:
                 self.layout.arm_v[i],
                 target,
                 arm.position_limits(),
+                start_given=arm.initial_q_rad is not None,
                 what=f"arms[{i}].initial_ee_pose (arm {arm.name!r})",
             )
         return q
