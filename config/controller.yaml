@@ -28,7 +28,7 @@ solver:
   polish: false             # OSQP prints to stdout when polishing finds nothing to do
   check_termination: 5
 reference:
-  kind: eq23                # eq23 | hold | step
+  kind: eq23                # eq23 | hold | step | circle | line | spline (docs/robots.md)
   arm: left
   eq23: {x0: 0.4, y0: 0.25, z0: 0.5, wn: 2.0, wp: 12.0, phi0: 1.6, a: 0.02}
   step_offset_m: [0.0, -0.05, 0.0]
