@@ -145,9 +145,10 @@ def test_initial_configuration_solved_by_ik_puts_the_end_effector_at_the_pose() 
     model = RobotModel.from_yaml(EXAMPLE)
     q, _ = model.initial_state()
     ws = model.create_workspace()
-    np.testing.assert_allclose(ee_positions(model, ws, q), [[0.5, 0.25, 0.5], [0.5, -0.25, 0.5]], atol=1e-9)
-    R = ws.data.oMf[model.ee_frames[0]].rotation
-    np.testing.assert_allclose(R, pin.rpy.rpyToMatrix(0.0, 3 * np.pi / 4, 0.0), atol=1e-9)
+    poses = [a.initial_ee_pose for a in model.description.arms]
+    np.testing.assert_allclose(ee_positions(model, ws, q), [p.xyz_m for p in poses], atol=1e-9)
+    for fid, p in zip(model.ee_frames, poses, strict=True):
+        np.testing.assert_allclose(ws.data.oMf[fid].rotation, pin.rpy.rpyToMatrix(np.array(p.rpy_rad)), atol=1e-9)
     for arm, sl in zip(model.description.arms, model.layout.arm_q, strict=True):
         for x, (lo, hi) in zip(q[sl], arm.position_limits(), strict=True):
             assert lo <= x <= hi

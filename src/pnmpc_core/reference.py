@@ -336,6 +336,7 @@ class SplineReference(_ArmReference):
         self.R = [self.R0] + [pin.rpy.rpyToMatrix(np.asarray(w.rotation_rpy_rad)) @ self.R0 for w in p.waypoints]
         # Segment k turns R[k] into R[k+1] about the world axis of w_world[k], through its angle.
         self.w_world = [self.R[k] @ pin.log3(self.R[k].T @ self.R[k + 1]) for k in range(len(p.waypoints))]
+        self.w_world_array = np.array(self.w_world)
 
     def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         t = np.atleast_1d(np.asarray(t, dtype=float))
@@ -347,13 +348,13 @@ class SplineReference(_ArmReference):
         mudd[:, self.pos] = np.where(moving[:, None], self.d2(tc), 0.0)
         if self.slerp:
             seg = np.clip(np.searchsorted(self.times, tc, side="right") - 1, 0, len(self.w_world) - 1)
-            for i, (k, tk) in enumerate(zip(seg, tc, strict=True)):
-                T = self.times[k + 1] - self.times[k]
-                s, ds, dds = smoothstep(np.array([(tk - self.times[k]) / T]))
-                w = self.w_world[k]
-                mu[i, self.rot] = pin.log3(pin.exp3(s[0] * w) @ self.R[k])
-                mud[i, self.rot] = w * ds[0] / T
-                mudd[i, self.rot] = w * dds[0] / T**2
+            T = self.times[seg + 1] - self.times[seg]
+            s, ds, dds = smoothstep((tc - self.times[seg]) / T)
+            w = self.w_world_array[seg]
+            mud[:, self.rot] = w * (ds / T)[:, None]
+            mudd[:, self.rot] = w * (dds / T**2)[:, None]
+            for i, k in enumerate(seg):
+                mu[i, self.rot] = pin.log3(pin.exp3(s[i] * w[i]) @ self.R[k])
         return mu, mud, mudd
 
 

@@ -167,6 +167,8 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
     reader = BagReader(Path(args.bag))  # before the output folder: a bad bag leaves nothing behind
     model = RobotModel.from_yaml(args.config)
+    if args.arm is None:
+        args.arm = model.layout.arm_names[0]
     if args.arm not in model.layout.arm_names:
         raise BagError(f"--arm {args.arm}: the robot has arms {', '.join(model.layout.arm_names)}")
     warn_damage("plot", reader.summary)
@@ -242,6 +244,6 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     plot.add_argument("--out", required=True, help="output folder (created; must be empty unless --overwrite)")
     plot.add_argument("--overwrite", action="store_true")
     plot.add_argument("--config", default=str(cfg / "robot.yaml"), help="robot description YAML of the run")
-    plot.add_argument("--arm", default="left", help="the tracking arm (default left)")
+    plot.add_argument("--arm", default=None, help="the tracking arm (default the robot's first: left on the paper's)")
     plot.add_argument("--controller", default=None, help="the controller's name for titles and metrics")
     plot.set_defaults(func=cmd_plot)
