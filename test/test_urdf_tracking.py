@@ -7,6 +7,7 @@ Short runs with the deadline off (a loaded machine would otherwise fall back by 
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -114,3 +115,35 @@ def test_pnmpc_runs_on_a_single_urdf_arm(tmp_path, label: str, urdf: str, ee_lin
     assert err.max() <= 1e-3, (label, err.max())
     assert not a["fallback"].any(), label
     assert model.has_null_space == (model.layout.n_v > 12), label
+
+
+@pytest.mark.dds
+def test_start_record_and_plot_run_the_two_panda_robot_over_dds(tmp_path, procs) -> None:
+    """The five nodes on the worked example's configs (a params file naming them), recorded, plotted."""
+    import json
+    import shutil
+    import sys
+
+    from conftest import domain
+
+    pnmpc = shutil.which("pnmpc") or str(Path(sys.executable).with_name("pnmpc"))
+    params = yaml.safe_load((CONFIG / "suite.yaml").read_text())
+    common = params["/**"]["ros__parameters"]
+    for key, name in (("robot_config", "robot"), ("plant_config", "plant"), ("controller_config", "controller")):
+        common[key] = str(EXAMPLES / f"panda2_{name}.yaml")
+    params_file = write_yaml(tmp_path / "suite.yaml", params)
+    out, bag, plot = tmp_path / "run", tmp_path / "bag", tmp_path / "plot"
+    cmd = [pnmpc, "start", "--duration", "0.2", "--quiet", "--domain-id", str(domain(18)), "--localhost-only"]
+    run = procs.run([*cmd, "--params-file", str(params_file), "--out", str(out), "--record", str(bag)], timeout=200)
+    assert run.returncode == 0, run.stderr
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["samples"] >= 100
+    with np.load(out / "trajectory.npz") as z:
+        assert z["q"].shape[1] == 7 + 14  # two 7-DoF Pandas
+        assert np.linalg.norm(z["ee_position"] - z["ee_reference"], axis=1).max() < 1e-4
+    res = procs.run(
+        [pnmpc, "plot", str(bag), "--out", str(plot), "--config", str(EXAMPLES / "panda2_robot.yaml")], timeout=120
+    )
+    assert res.returncode == 0, res.stderr
+    assert (plot / "tracking.png").is_file()
+    assert json.loads((plot / "metrics.json").read_text())["tracked_arm"] == "left"

@@ -208,8 +208,9 @@ def cmd_compare(args: argparse.Namespace) -> int:
             rows[name] = write_run(sub, model, result.arrays, result.metrics, f"{name} (pnmpc compare)")
             runs[name] = result.arrays
     deadline = f"{1e3 * ctl.deadline_s:g} ms" if ctl.deadline_s > 0 else "off"
+    task = "eq 23" if ctl.reference.kind == "eq23" else f"{ctl.reference.kind} reference ({ctl.reference.arm} arm)"
     setup = (
-        f"Scenario: eq 23, {args.duration:g} s, horizon {ctl.horizon} (blocking {list(ctl.blocking)}), "
+        f"Scenario: {task}, {args.duration:g} s, horizon {ctl.horizon} (blocking {list(ctl.blocking)}), "
         f"Ts {1e3 * ctl.sample_time_s:g} ms, omega {ctl.gains.omega:g} rad/s, solver {ctl.solver.backend}, "
         f"deadline {deadline}, payload scale {plant_settings.perturbation.payload_mass:g}, bias correction "
         f"{'on' if ctl.bias.enabled else 'off'}."
@@ -218,7 +219,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     (out / "comparison.md").write_text(f"# pnmpc compare\n\n{table}")
     (out / "comparison.json").write_text(json.dumps({"setup": setup, "metrics": rows}, indent=2) + "\n")
     comparison_figure(
-        runs, out / "comparison.png", title=f"tracking errors of every controller, eq 23, Np = {ctl.horizon}"
+        runs, out / "comparison.png", title=f"tracking errors of every controller, {task}, Np = {ctl.horizon}"
     )
     print(table, end="")
     print(f"wrote {out}: comparison.md, comparison.json, comparison.png and one folder per controller")
