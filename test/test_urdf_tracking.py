@@ -118,8 +118,9 @@ def test_pnmpc_runs_on_a_single_urdf_arm(tmp_path, label: str, urdf: str, ee_lin
 
 
 @pytest.mark.dds
-def test_start_record_and_plot_run_the_two_panda_robot_over_dds(tmp_path, procs) -> None:
-    """The five nodes on the worked example's configs (a params file naming them), recorded, plotted."""
+def test_start_record_and_plot_run_a_two_panda_robot_over_dds(tmp_path, procs) -> None:
+    """The five nodes on the worked example's configs, its arms renamed port and starboard (a
+    params file naming them): run, recorded with both arms' topics, plotted from the bag."""
     import json
     import shutil
     import sys
@@ -127,10 +128,16 @@ def test_start_record_and_plot_run_the_two_panda_robot_over_dds(tmp_path, procs)
     from conftest import domain
 
     pnmpc = shutil.which("pnmpc") or str(Path(sys.executable).with_name("pnmpc"))
+    robot = yaml.safe_load((EXAMPLES / "panda2_robot.yaml").read_text())
+    robot["arms"][0]["name"], robot["arms"][1]["name"] = "port", "starboard"
+    robot["payload"]["attached_to"] = "starboard_ee"
+    ctl = yaml.safe_load((EXAMPLES / "panda2_controller.yaml").read_text())
+    ctl["reference"]["arm"] = "port"
     params = yaml.safe_load((CONFIG / "suite.yaml").read_text())
     common = params["/**"]["ros__parameters"]
-    for key, name in (("robot_config", "robot"), ("plant_config", "plant"), ("controller_config", "controller")):
-        common[key] = str(EXAMPLES / f"panda2_{name}.yaml")
+    common["robot_config"] = str(write_yaml(tmp_path / "robot.yaml", robot))
+    common["plant_config"] = str(EXAMPLES / "panda2_plant.yaml")
+    common["controller_config"] = str(write_yaml(tmp_path / "controller.yaml", ctl))
     params_file = write_yaml(tmp_path / "suite.yaml", params)
     out, bag, plot = tmp_path / "run", tmp_path / "bag", tmp_path / "plot"
     cmd = [pnmpc, "start", "--duration", "0.2", "--quiet", "--domain-id", str(domain(18)), "--localhost-only"]
@@ -138,12 +145,17 @@ def test_start_record_and_plot_run_the_two_panda_robot_over_dds(tmp_path, procs)
     assert run.returncode == 0, run.stderr
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["samples"] >= 100
+    assert metrics["tracked_arm"] == "port"
     with np.load(out / "trajectory.npz") as z:
         assert z["q"].shape[1] == 7 + 14  # two 7-DoF Pandas
         assert np.linalg.norm(z["ee_position"] - z["ee_reference"], axis=1).max() < 1e-4
+    recorded = (bag / "metadata.yaml").read_text()
+    assert "/port/ee_pose" in recorded
+    assert "/starboard/ee_pose" in recorded
+    assert "/left/ee_pose" not in recorded
     res = procs.run(
-        [pnmpc, "plot", str(bag), "--out", str(plot), "--config", str(EXAMPLES / "panda2_robot.yaml")], timeout=120
+        [pnmpc, "plot", str(bag), "--out", str(plot), "--config", str(tmp_path / "robot.yaml")], timeout=120
     )
     assert res.returncode == 0, res.stderr
     assert (plot / "tracking.png").is_file()
-    assert json.loads((plot / "metrics.json").read_text())["tracked_arm"] == "left"
+    assert json.loads((plot / "metrics.json").read_text())["tracked_arm"] == "port"  # the robot's first arm

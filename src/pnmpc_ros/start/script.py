@@ -73,9 +73,9 @@ RECORDER_GRACE_S = 10.0  # writing the rest of the queue and the summary
 RECORDER_REALTIME_PRIORITY = 40
 
 
-def recorded_topics(nodes: Sequence[str]) -> list[str]:
-    """What ``--record`` records: every topic the started nodes publish."""
-    return [t.name for t in topo.all_topics() if t.publisher in nodes or t.publisher == topo.EVERY_NODE]
+def recorded_topics(nodes: Sequence[str], arm_names: tuple[str, ...] = ("left", "right")) -> list[str]:
+    """What ``--record`` records: every topic the started nodes publish (one end-effector pose per arm)."""
+    return [t.name for t in topo.all_topics(arm_names) if t.publisher in nodes or t.publisher == topo.EVERY_NODE]
 
 
 def _node_command(name: str, args: argparse.Namespace) -> list[str]:
@@ -152,7 +152,7 @@ class Suite:
             "pnmpc_ros.bag.recorder",
             self.args.record,
             "--topics",
-            *recorded_topics(self.args.nodes),
+            *recorded_topics(self.args.nodes, self.args.arm_names),
         ]
         if self.args.mode == "realtime":  # below the loop's nodes, above kinematics and tools
             cmd += ["--realtime-priority", str(RECORDER_REALTIME_PRIORITY)]
@@ -219,13 +219,23 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 2
         arm = ctl.reference.arm
         variant = variant or str(ctl_params.get("variant", ctl.variant))
+    args.arm_names = ("left", "right")
     if args.record:
+        from pnmpc_core.description import load_robot_description
+        from pnmpc_core.errors import PnmpcError
+
         from ..bag import BagError, check_new_bag_dir
 
         try:
             check_new_bag_dir(Path(args.record))
         except BagError as exc:
             print(f"pnmpc start: error: --record: {exc}", file=sys.stderr)
+            return 2
+        try:  # the robot's arms name its end-effector topics
+            robot = params_file_values(params_file, PLANT).get("robot_config", default_config_dir() / "robot.yaml")
+            args.arm_names = tuple(a.name for a in load_robot_description(Path(str(robot))).arms)
+        except (SuiteError, PnmpcError) as exc:
+            print(f"pnmpc start: error: {exc}", file=sys.stderr)
             return 2
     apply_dds_options(args)
     suite = Suite(args)
@@ -271,7 +281,7 @@ def main(argv: Sequence[str] | None = None) -> int:
 
             def ready() -> bool:
                 return monitor.matched(set(others)) and (
-                    not args.record or subscribed_by(monitor, topo.RECORDER, recorded_topics(others))
+                    not args.record or subscribed_by(monitor, topo.RECORDER, recorded_topics(others, args.arm_names))
                 )
 
             said = False
