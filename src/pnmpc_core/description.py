@@ -4,6 +4,8 @@ One YAML file (``config/robot.yaml``) holds all of it; :func:`load_robot_descrip
 validates it and :mod:`pnmpc_core.urdf` turns it into the one URDF that Pinocchio,
 MuJoCo and ``/robot_description`` all use. Nothing here assumes two arms or seven
 joints: the arms are a list, each with its own joints, mount and end-effector offset.
+An arm (and the base) may instead come from a user's URDF (:class:`UrdfArm`,
+:class:`UrdfBase`; what is read and checked: :mod:`pnmpc_core.urdf_import`; docs/robots.md).
 
 Every number has physically sane bounds (each dataclass states its own), so a typo such
 as a mass of 1e30 kg is refused with the file and key rather than simulated:
