@@ -1,9 +1,16 @@
 """Start the suite: every node its own process, one params file, a live status line.
 
-``pnmpc start`` and ``scripts/start.py`` are this module. It waits until every node it
-started is visible in the ROS graph, prints sim time, tracking error, solve time and
-fallbacks, and stops everything cleanly at the end of ``--duration`` or on Ctrl-C (exit 0).
-If a node dies, it says which, stops the rest and exits 1 within a second.
+``pnmpc start`` and ``scripts/start.py`` are this module. It first looks at the ROS graph for a
+moment and refuses (exit 2) if nodes with the names it is to start already run on the domain.
+It waits until every node it started is visible in the ROS graph and has sent its status, prints
+sim time, tracking error, solve time and fallbacks, and stops everything cleanly at the end of
+``--duration`` or on Ctrl-C or SIGTERM (exit 0). It watches every suite node it sees: a node of
+its own that dies ("node died") or whose status falls silent ("node hung", the process still
+there: stopped, deadlocked) and a node started elsewhere that falls silent or leaves the graph
+("node lost") are faults: by default it says which, stops the rest and exits 1 within a second
+or two (``--on-fault stay`` keeps the rest running). A node that refuses to start ends the
+run with its one error line and exit 2. The nodes end with the script, even if it is killed
+outright.
 """
 
 from __future__ import annotations
@@ -13,9 +20,12 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from types import FrameType
+from typing import TYPE_CHECKING
 
 import yaml
 
@@ -25,12 +35,25 @@ from pnmpc_core.description import default_config_dir
 from .. import ensure_ros_environment
 from ..argtypes import add_dds_options, apply_dds_options, non_negative_float
 from ..errors import SuiteError
+from ..lifeline import ERROR_FD_VAR, STOP_SIGNALS, child_env
 from ..wiring import topology as topo
 from ..wiring.topology import NODES, PLANT
+
+if TYPE_CHECKING:  # rclpy and the robot model load only when the suite starts
+    from pnmpc_core.model import RobotModel
+
+    from .monitor import Monitor
 
 WAIT_FOR_GRAPH_S = 60.0
 STOP_GRACE_S = 5.0
 DEATH_GRACE_S = 0.5
+#: How long the script looks at the graph for nodes with its nodes' names before it starts any.
+#: Fast DDS finds a running participant at its next announcement, every 3 s: measured on this
+#: machine, a suite already running appeared 0.05-3.0 s after the script's participant was made.
+DISCOVERY_S = 3.5
+#: Once one is seen, how much longer it looks for the others, to name them all.
+DISCOVERY_MORE_S = 0.5
+ON_FAULT = ("stop", "stay")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -57,6 +80,20 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--overwrite", action="store_true", help="allow a non-empty --out")
     ap.add_argument(
+        "--on-fault",
+        choices=ON_FAULT,
+        default="stop",
+        help="what to do when a node dies, hangs (its status silent for 1 s beyond its 1 s period, the process "
+        "still there) or, started elsewhere, is lost: stop every node and exit 1 (default), or stay up, report "
+        "it and exit 1 at the end (the plant's watchdog holds the plant safe when the controller is silent)",
+    )
+    ap.add_argument(
+        "--force",
+        action="store_true",
+        help="start even if nodes with the names of those to start already run on the ROS domain "
+        f"(by default the script looks for them for {DISCOVERY_S:g} s and refuses, exit 2)",
+    )
+    ap.add_argument(
         "--record",
         default=None,
         metavar="BAG_DIR",
@@ -78,31 +115,29 @@ def recorded_topics(nodes: Sequence[str]) -> list[str]:
     return [t.name for t in topo.all_topics() if t.publisher in nodes or t.publisher == topo.EVERY_NODE]
 
 
-def _node_command(name: str, args: argparse.Namespace) -> list[str]:
-    cmd = [
-        sys.executable,
-        "-m",
-        "pnmpc_ros.node",
-        name,
-        "--ros-args",
-        "--params-file",
-        args.params_file,
-        "-p",
-        f"{name}:mode:={args.mode}",
-    ]
-    # Node-qualified: a node's own section in the params file outranks a plain -p.
+def node_overrides(name: str, args: argparse.Namespace) -> dict[str, object]:
+    """The parameters the script gives node ``name`` over the params file (its ``-p`` arguments)."""
+    values: dict[str, object] = {"mode": args.mode}
     if name == PLANT:
-        cmd += ["-p", f"{PLANT}:duration_s:={float(args.duration)}"]
+        values["duration_s"] = float(args.duration)
         # Start the loop once every suite node that reads the samples, this script's monitor when
         # it records (--out) and the recorder are matched: nobody misses the first samples.
         readers = len(topo.JOINT_STATES.subscribers) if set(args.nodes) != {PLANT} else 0
-        cmd += ["-p", f"{PLANT}:wait_for_subscribers:={readers + bool(args.out) + bool(args.record)}"]
+        values["wait_for_subscribers"] = readers + bool(args.out) + bool(args.record)
         if args.record:
-            cmd += ["-p", f"{PLANT}:wait_for_node:={topo.RECORDER}"]
+            values["wait_for_node"] = topo.RECORDER
         if topo.REFERENCE in args.nodes:  # its windows follow /clock: it must not miss the first one
-            cmd += ["-p", f"{PLANT}:wait_for_clock_node:={topo.REFERENCE}"]
+            values["wait_for_clock_node"] = topo.REFERENCE
     if name == topo.CONTROLLER and args.controller:
-        cmd += ["-p", f"{topo.CONTROLLER}:variant:={args.controller}"]
+        values["variant"] = args.controller
+    return values
+
+
+def _node_command(name: str, args: argparse.Namespace) -> list[str]:
+    cmd = [sys.executable, "-m", "pnmpc_ros.node", name, "--ros-args", "--params-file", args.params_file]
+    # Node-qualified: a node's own section in the params file outranks a plain -p.
+    for key, value in node_overrides(name, args).items():
+        cmd += ["-p", f"{name}:{key}:={value}"]
     return cmd
 
 
@@ -134,16 +169,41 @@ def params_file_values(path: Path, node: str) -> dict[str, object]:
 
 
 class Suite:
+    """The processes this script started: every node (and the recorder) in a session of its own,
+    told to end with the script (:mod:`pnmpc_ros.lifeline`); each node with a pipe for the one
+    line that says why it refuses to start."""
+
     def __init__(self, args: argparse.Namespace) -> None:
         self.args = args
-        self.env = dict(os.environ)  # with the DDS options applied
+        self.env = child_env(dict(os.environ))  # with the DDS options applied
         self.procs: dict[str, subprocess.Popen[bytes]] = {}
+        self._error_pipes: dict[str, int] = {}  # node -> read end of its refusal pipe
+        self._reported: set[str] = set()  # exits already reported
+        self.killed: list[str] = []  # what did not stop within its grace and was killed
+
+    def _popen(self, name: str, cmd: list[str], *, node: bool) -> None:
+        env = self.env
+        fds: tuple[int, ...] = ()
+        if node:
+            r, w = os.pipe()
+            self._error_pipes[name] = r
+            env, fds = {**env, ERROR_FD_VAR: str(w)}, (w,)
+        # A node starts with SIGINT and SIGTERM blocked (the mask survives exec) and unblocks
+        # them once its handlers are in: a stop sent while it is still starting waits for them.
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, STOP_SIGNALS) if node else None
+        try:
+            self.procs[name] = subprocess.Popen(
+                cmd, env=env, stdin=subprocess.DEVNULL, start_new_session=True, pass_fds=fds
+            )
+        finally:
+            if old is not None:
+                signal.pthread_sigmask(signal.SIG_SETMASK, old)
+            for fd in fds:
+                os.close(fd)
 
     def start(self, names: Sequence[str]) -> None:
         for name in names:
-            self.procs[name] = subprocess.Popen(
-                _node_command(name, self.args), env=self.env, stdin=subprocess.DEVNULL, start_new_session=True
-            )
+            self._popen(name, _node_command(name, self.args), node=True)
 
     def start_recorder(self) -> None:
         cmd = [
@@ -156,10 +216,34 @@ class Suite:
         ]
         if self.args.mode == "realtime":  # below the loop's nodes, above kinematics and tools
             cmd += ["--realtime-priority", str(RECORDER_REALTIME_PRIORITY)]
-        self.procs[RECORDER] = subprocess.Popen(cmd, env=self.env, stdin=subprocess.DEVNULL, start_new_session=True)
+        self._popen(RECORDER, cmd, node=False)
 
-    def dead(self) -> list[tuple[str, int]]:
-        return [(n, p.returncode) for n, p in self.procs.items() if p.poll() is not None]
+    def newly_dead(self) -> list[tuple[str, int]]:
+        """(name, exit status) of every process that has exited since the last call."""
+        out = []
+        for n, p in self.procs.items():
+            if n not in self._reported and p.poll() is not None:
+                self._reported.add(n)
+                out.append((n, p.returncode))
+        return out
+
+    def refusal(self, name: str) -> str:
+        """The line an exited node wrote to say why it refused to start ('' if none)."""
+        fd = self._error_pipes.pop(name, None)
+        if fd is None:
+            return ""
+        chunks = []
+        try:
+            while chunk := os.read(fd, 65536):  # the writer has exited: data, then the end
+                chunks.append(chunk)
+        except OSError:
+            pass
+        finally:
+            os.close(fd)
+        return b"".join(chunks).decode(errors="replace").strip()
+
+    def running(self) -> list[str]:
+        return [n for n, p in self.procs.items() if p.poll() is None]
 
     def stop(self, grace_s: float = STOP_GRACE_S) -> None:
         """Ctrl-C every node, then kill what is still running after ``grace_s``. The recorder
@@ -170,23 +254,135 @@ class Suite:
                 time.sleep(0.3)
                 grace_s = max(grace_s, RECORDER_GRACE_S)
             self._stop({RECORDER: self.procs[RECORDER]}, grace_s)
+        if self.killed and grace_s > DEATH_GRACE_S:
+            print(f"pnmpc start: killed {', '.join(self.killed)}: not stopped within {grace_s:g} s", file=sys.stderr)
+        for fd in self._error_pipes.values():
+            os.close(fd)
+        self._error_pipes.clear()
 
-    @staticmethod
-    def _stop(procs: dict[str, subprocess.Popen[bytes]], grace_s: float) -> None:
+    def _stop(self, procs: dict[str, subprocess.Popen[bytes]], grace_s: float) -> None:
         for p in procs.values():
             if p.poll() is None:
                 p.send_signal(signal.SIGINT)
+                p.send_signal(signal.SIGCONT)  # a stopped (SIGSTOP) process takes the SIGINT now
         deadline = time.monotonic() + grace_s
-        for p in procs.values():
+        for name, p in procs.items():
             try:
                 p.wait(timeout=max(0.0, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
-                p.kill()
+                p.kill()  # hung for good: SIGKILL
                 p.wait()
+                self.killed.append(name)
 
 
-def _interrupt(_signum: int, _frame: object) -> None:
-    raise KeyboardInterrupt
+class Stop:
+    """SIGINT, SIGTERM and SIGHUP: the flag the script's loops watch. Installed explicitly, so that
+    Ctrl-C works even when the script was started with SIGINT ignored (a shell's background job)."""
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+    def __init__(self) -> None:
+        self.event = threading.Event()
+        self._old: dict[int, Callable[[int, FrameType | None], object] | int | None] = {}
+
+    def __call__(self, _signum: int, _frame: FrameType | None) -> None:
+        self.event.set()
+
+    def __enter__(self) -> Stop:
+        for sig in self.SIGNALS:
+            self._old[sig] = signal.signal(sig, self)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        for sig, handler in self._old.items():
+            signal.signal(sig, handler if handler is not None else signal.SIG_DFL)
+
+    def sleep(self, seconds: float) -> bool:
+        """Wait ``seconds``; True if a stop came meanwhile (or before)."""
+        return self.event.wait(seconds)
+
+
+class Run:
+    """The script's loop over a started suite: deaths, refusals and the liveness watch."""
+
+    def __init__(self, args: argparse.Namespace, suite: Suite, monitor: Monitor, stop: Stop) -> None:
+        self.args = args
+        self.suite = suite
+        self.monitor = monitor
+        self.stop = stop
+        self.faults = 0
+        self.tty = sys.stdout.isatty() and not args.quiet
+        self.up = False  # every node started here is up: the run is under way
+
+    def _say(self, text: str, *, error: bool) -> None:
+        lead = "\n" if self.tty else ""  # after a status line that ends in \r
+        print(f"{lead}pnmpc start: {text}", file=sys.stderr if error else sys.stdout, flush=True)
+
+    def poll(self) -> int | None:
+        """Look at the processes and the liveness watch once: the exit status to end the run
+        with (2 a refusal to start, 1 a fault and --on-fault stop), or None to go on."""
+        stay = self.args.on_fault == "stay"
+        then = "staying up (--on-fault stay)" if stay else "stopping the rest"
+        dead = self.suite.newly_dead()
+        refused = [(n, rc) for n, rc in dead if rc == 2]
+        if refused:
+            name = refused[0][0]
+            self._say_refusal(name, self.suite.refusal(name))
+            if len(refused) > 1:
+                self._say(f"also refused to start: {', '.join(n for n, _ in refused[1:])}", error=True)
+            return 2
+        if dead:
+            self.faults += len(dead)
+            self._say(f"node died: {', '.join(f'{n} (exit {rc})' for n, rc in dead)}; {then}", error=True)
+            if not stay:
+                return 1
+        now = time.monotonic()
+        live = self.monitor.liveness
+        live.graph(self.monitor.get_node_names(), now)
+        for report in live.check(now):
+            if report.fault and report.node in self.suite.procs and self.suite.procs[report.node].poll() is not None:
+                continue  # a process that has exited is a death, reported as one
+            self._say(f"{report.text}; {then}" if report.fault else report.text, error=report.fault)
+            if report.fault:
+                self.faults += 1
+                if not stay:
+                    return 1
+        return None
+
+    def _say_refusal(self, name: str, text: str) -> None:
+        # The node's own line, as it would have printed it: the one error of the run.
+        print(text or f"pnmpc start: error: {name} refused to start (exit 2)", file=sys.stderr, flush=True)
+
+    def wait(self, done: Callable[[], bool], *, then: Callable[[], None] | None = None) -> int | None:
+        """Poll until ``done()``: None when it is, an exit status if the run must end first
+        (a fault, a refusal, a stop, or :data:`WAIT_FOR_GRAPH_S` passing). ``then`` runs once
+        after 5 s of waiting."""
+        t0 = time.monotonic()
+        while not done():
+            code = self.poll()
+            if code is not None:
+                return code
+            if self.stop.sleep(0.05):
+                return 0
+            if then is not None and time.monotonic() - t0 > 5.0:
+                then()
+                then = None
+            if time.monotonic() - t0 > WAIT_FOR_GRAPH_S:
+                return -1
+        return None
+
+
+def _busy(monitor: Monitor, names: set[str], stop: Stop) -> list[str]:
+    """Nodes named as one of ``names`` already in the graph, looked for during :data:`DISCOVERY_S`
+    (or, once one is seen, :data:`DISCOVERY_MORE_S` more)."""
+    deadline = time.monotonic() + DISCOVERY_S
+    busy: list[str] = []
+    while time.monotonic() < deadline and not stop.sleep(0.05):
+        found = sorted(names & set(monitor.get_node_names()))
+        if found and not busy:
+            deadline = min(deadline, time.monotonic() + DISCOVERY_MORE_S)
+        busy = found or busy
+    return busy
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -194,6 +390,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     params_file = Path(args.params_file)
     if not params_file.is_file():
         print(f"pnmpc start: error: --params-file {args.params_file}: no such file", file=sys.stderr)
+        return 2
+    from ..nodes.parameters import check_params_file
+
+    try:  # as the nodes will read it, with this script's -p overrides: before any node starts
+        check_params_file(params_file, args.nodes, {n: node_overrides(n, args) for n in args.nodes})
+    except SuiteError as exc:  # ParameterError, naming the file, the node and the parameter
+        print(f"pnmpc start: error: {exc}", file=sys.stderr)
         return 2
     out = None
     run_model = None  # the robot the recorded run (--out) is read with
@@ -228,113 +431,69 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"pnmpc start: error: --record: {exc}", file=sys.stderr)
             return 2
     apply_dds_options(args)
-    suite = Suite(args)
     ensure_ros_environment()
-    import threading
+    with Stop() as stop:
+        return _run(args, out, run_model, arm, variant, stop)
 
+
+def _run(
+    args: argparse.Namespace, out: Path | None, run_model: RobotModel | None, arm: str, variant: str | None, stop: Stop
+) -> int:
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.experimental import EventsExecutor
     from rclpy.signals import SignalHandlerOptions
 
-    from ..wiring.graph import subscribed_by
     from .monitor import Monitor
 
-    # SIGTERM (a service manager, `timeout`, `kill`) stops the suite as Ctrl-C does; rclpy's own
-    # handlers would shut the context down under the monitor's thread and leave the nodes running.
+    suite = Suite(args)
+    # Our own SIGINT/SIGTERM/SIGHUP handling (Stop): rclpy's would shut the context down under the
+    # monitor's thread and leave the nodes running.
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
-    signal.signal(signal.SIGTERM, _interrupt)
-    signal.signal(signal.SIGHUP, _interrupt)
     # The monitor exists before the nodes do, so that the plant's first samples find it matched.
     monitor = Monitor(set(args.nodes), run_model, arm, mode=args.mode)
-    # The plant starts last: when it publishes its first sample, every other local node (and, when
-    # recording, each of the monitor's subscriptions to their topics) is already matched.
-    others = [n for n in args.nodes if n != PLANT]
-    if args.record:
-        suite.start_recorder()
-    suite.start(others)
-    executor = SingleThreadedExecutor()
+    # The events executor: ~20 us a message, against ~100-300 us for the single-threaded one, whose
+    # lag behind the lockstep loop cost the recording (--out) samples (the writers keep 100).
+    executor = EventsExecutor()
     executor.add_node(monitor)
     stop_spinning = threading.Event()
 
     def spin() -> None:
         # Short waits and a flag, not executor.spin(): the thread must be out of rclpy before
-        # the context goes away, or the C++ side aborts the process at exit.
+        # the context goes away, or the C++ side aborts the process at exit. Each round is a
+        # heartbeat of the liveness watch: silences are not counted while this thread stalls.
         while not stop_spinning.is_set():
             executor.spin_once(timeout_sec=0.05)
+            monitor.liveness.beat(time.monotonic())
 
     spinner = threading.Thread(target=spin, daemon=True)
     spinner.start()
+    domain = os.environ.get("ROS_DOMAIN_ID", "0")
+    run = Run(args, suite, monitor, stop)
     code = 0
+    clean = False
     try:
-        t0 = time.monotonic()
-        if PLANT in args.nodes:
-
-            def ready() -> bool:
-                return monitor.matched(set(others)) and (
-                    not args.record or subscribed_by(monitor, topo.RECORDER, recorded_topics(others))
-                )
-
-            said = False
-            while not ready() and not suite.dead():
-                time.sleep(0.05)
-                if not said and time.monotonic() - t0 > 5.0:  # on another host, maybe not started yet
-                    print(f"pnmpc start: waiting for {', '.join(monitor.unmatched(set(others)))}", file=sys.stderr)
-                    said = True
-                if time.monotonic() - t0 > WAIT_FOR_GRAPH_S:
-                    break
-            suite.start([PLANT])
-        while not monitor.all_up():
-            time.sleep(0.05)
-            if suite.dead():
-                break
-            if time.monotonic() - t0 > WAIT_FOR_GRAPH_S:
-                print(
-                    f"pnmpc start: nodes not visible after {WAIT_FOR_GRAPH_S:.0f} s: {sorted(monitor.missing())}",
-                    file=sys.stderr,
-                )
-                code = 1
-                break
-        else:
+        names = set(args.nodes) | ({topo.RECORDER} if args.record else set())
+        busy = [] if args.force else _busy(monitor, names, stop)
+        if busy:
             print(
-                f"pnmpc start: {len(args.nodes)} nodes up ({', '.join(args.nodes)}), mode {args.mode}, "
-                f"domain {suite.env.get('ROS_DOMAIN_ID', '0')}",
-                flush=True,
+                f"pnmpc start: error: {', '.join(busy)} already running on ROS domain {domain} (another suite?); "
+                "stop them first, or pass --force",
+                file=sys.stderr,
             )
-        last_line = 0.0
-        tty = sys.stdout.isatty() and not args.quiet
-        while code == 0:
-            time.sleep(0.05)
-            dead = suite.dead()
-            if dead:
-                names = ", ".join(f"{n} (exit {rc})" for n, rc in dead)
-                print(f"\npnmpc start: node died: {names}; stopping the rest", file=sys.stderr, flush=True)
-                code = 1
-                break
-            now = time.monotonic()
-            if not args.quiet and now - last_line >= (0.2 if tty else 1.0):
-                end = "\r" if tty else "\n"
-                print(monitor.status_line(), end=end, flush=True)
-                last_line = now
-            if (
-                args.duration
-                and PLANT in args.nodes
-                and monitor.sim_time >= args.duration - 1e-9
-                and (
-                    # In lockstep the last sample is answered too, so a recording holds its command.
-                    args.mode != "lockstep"
-                    or topo.CONTROLLER not in args.nodes
-                    or monitor.answered_time >= args.duration - 1e-9
-                )
-            ):
-                break
-    except KeyboardInterrupt:
-        pass
+            code = 2
+        elif not stop.event.is_set():
+            code = _start_and_watch(args, suite, monitor, run, stop)
+            clean = code == 0  # ended as asked: its duration, Ctrl-C or SIGTERM
+        if clean and run.faults:
+            code = 1  # --on-fault stay: up to the end, but not a clean run
     finally:
-        # After a death the rest get half a second: the whole reaction must fit in one.
-        suite.stop(DEATH_GRACE_S if code == 1 else STOP_GRACE_S)
-        if not args.quiet:
+        if clean:  # the start scripts on other hosts are told, before the nodes leave
+            monitor.announce_stopping(suite.running())
+        # After a fault the rest get half a second: the whole reaction must fit in one.
+        suite.stop(STOP_GRACE_S if clean or code == 2 else DEATH_GRACE_S)
+        if not args.quiet and run.up:
             print("\n" + monitor.status_line(), flush=True)
-        if out is not None and code == 0:
+        if out is not None and clean and run.up:
             try:
                 metrics = monitor.write(out, monitor.variant or variant or "pnmpc")
                 print(
@@ -351,6 +510,77 @@ def main(argv: Sequence[str] | None = None) -> int:
         monitor.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def _start_and_watch(
+    args: argparse.Namespace,
+    suite: Suite,
+    monitor: Monitor,
+    run: Run,
+    stop: Stop,
+) -> int:
+    """Start the nodes, wait for them, then watch the run until its end: the exit status."""
+    from ..wiring.graph import subscribed_by
+
+    # The plant starts last: when it publishes its first sample, every other local node (and, when
+    # recording, each of the monitor's subscriptions to their topics) is already matched.
+    others = [n for n in args.nodes if n != PLANT]
+    if args.record:
+        suite.start_recorder()
+    suite.start(others)
+    if PLANT in args.nodes:
+
+        def ready() -> bool:
+            return monitor.matched(set(others)) and (
+                not args.record or subscribed_by(monitor, topo.RECORDER, recorded_topics(others))
+            )
+
+        def say_waiting() -> None:  # on another host, maybe not started yet
+            print(f"pnmpc start: waiting for {', '.join(monitor.unmatched(set(others)))}", file=sys.stderr)
+
+        code = run.wait(ready, then=say_waiting)
+        if code is not None and code >= 0:
+            return code
+        suite.start([PLANT])
+    code = run.wait(monitor.all_up)
+    if code == -1:
+        print(
+            f"pnmpc start: nodes not up (in the graph, with a status) after {WAIT_FOR_GRAPH_S:.0f} s: "
+            f"{sorted(monitor.missing())}",
+            file=sys.stderr,
+        )
+        return 1
+    if code is not None:
+        return code
+    print(
+        f"pnmpc start: {len(args.nodes)} nodes up ({', '.join(args.nodes)}), mode {args.mode}, "
+        f"domain {os.environ.get('ROS_DOMAIN_ID', '0')}",
+        flush=True,
+    )
+    run.up = True
+    last_line = 0.0
+    while True:
+        code = run.poll()
+        if code is not None:
+            return code
+        if stop.sleep(0.05):
+            return 0
+        now = time.monotonic()
+        if not args.quiet and now - last_line >= (0.2 if run.tty else 1.0):
+            print(monitor.status_line(), end="\r" if run.tty else "\n", flush=True)
+            last_line = now
+        if (
+            args.duration
+            and PLANT in args.nodes
+            and monitor.sim_time >= args.duration - 1e-9
+            and (
+                # In lockstep the last sample is answered too, so a recording holds its command.
+                args.mode != "lockstep"
+                or topo.CONTROLLER not in args.nodes
+                or monitor.answered_time >= args.duration - 1e-9
+            )
+        ):
+            return 0
 
 
 if __name__ == "__main__":
