@@ -17,7 +17,9 @@ import signal
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pinocchio as pin
@@ -39,8 +41,8 @@ BAD_PUB = Path(__file__).parent / "helpers" / "bad_pub.py"
 #: What a bounded wait allows beyond the figure it checks: a loaded 2-core machine (other test
 #: runs, five Python nodes of the suite) may delay any process by a second or more.
 SLACK_S = 3.0
-#: "reported hung within 1 s" beyond the status period: a SIGSTOP lands anywhere in a period, so
-#: the report comes at most period + 1 s after it.
+#: "a node silent for 1 s is reported hung": a SIGSTOP lands anywhere in a status period, so the
+#: report comes at most 1 s after it (the period and HUNG_AFTER_S).
 HUNG_BOUND_S = topo.NODE_STATUS_PERIOD_S + HUNG_AFTER_S
 #: "a dead node is reported within about a second"
 DEATH_BOUND_S = 1.0
@@ -148,7 +150,7 @@ def test_a_silent_node_is_hung_after_its_period_and_one_second_and_back_when_it_
     live.beat(limit + 0.05)
     (r,) = live.check(limit + 0.05)
     assert (r.node, r.kind, r.fault) == (topo.CONTROLLER, "hung", True)
-    assert r.text == f"node hung: {topo.CONTROLLER} (no status for 2.0 s)"
+    assert r.text == f"node hung: {topo.CONTROLLER} (no status for {limit + 0.05:.1f} s)"
     assert live.check(limit + 0.1) == []  # said once
     live.status(topo.CONTROLLER, limit + 0.1)
     (back,) = live.check(limit + 0.1)
@@ -162,11 +164,37 @@ def test_a_stall_of_the_watcher_itself_does_not_count_in_a_silence() -> None:
     _watch(live, 0.5, 1.0)
     # The start script is not scheduled from 1.0 to 4.0 s (its status may wait in its queue).
     assert live.check(3.9) == []  # asked during the stall
-    _watch(live, 4.0, 5.4)
-    assert live.check(5.4) == []  # 4.9 s since the status, 1.9 s of them watched
-    _watch(live, 5.4, 5.6)
-    (r,) = live.check(5.6)
-    assert r.text == f"node hung: {topo.PLANT} (no status for 5.1 s)"
+    _watch(live, 4.0, 4.4)
+    assert live.check(4.4) == []  # 3.9 s since the status, 0.9 s of them watched
+    _watch(live, 4.4, 4.6)
+    (r,) = live.check(4.6)
+    assert r.text == f"node hung: {topo.PLANT} (no status for 4.1 s)"
+
+
+def test_a_silent_node_waiting_for_a_cpu_is_starved_not_hung_and_hung_once_it_stops_waiting() -> None:
+    """The scheduler figures decide: runnable and waiting for a CPU is starved (a warning); not
+    runnable (SIGSTOP, a deadlock) or on a CPU all along (a loop) is hung."""
+    figures = {topo.PLANT: (0, 0), topo.CONTROLLER: (0, 0)}
+    live = Liveness({topo.PLANT, topo.CONTROLLER}, sched=figures.get)
+    live.beat(0.0)
+    live.status(topo.PLANT, 0.0)
+    live.status(topo.CONTROLLER, 0.0)
+    _watch(live, 0.0, 1.05)
+    figures[topo.PLANT] = (10**8, 9 * 10**8)  # 0.9 s of the 1.05 s silence in the run queue
+    figures[topo.CONTROLLER] = (10**9, 0)  # on a CPU all along: a loop
+    reports = {r.node: r for r in live.check(1.05)}
+    assert (reports[topo.PLANT].kind, reports[topo.PLANT].fault) == ("starved", False)
+    assert (
+        reports[topo.PLANT].text == f"node starved: {topo.PLANT} (no status for 1.1 s, 0.9 s of it waiting for a CPU)"
+    )
+    assert (reports[topo.CONTROLLER].kind, reports[topo.CONTROLLER].fault) == ("hung", True)
+    _watch(live, 1.05, 1.7)
+    assert live.check(1.7) == []  # starved, said once: 0.9 s of 1.7 s is still over half
+    _watch(live, 1.7, 2.0)
+    (r,) = live.check(2.0)  # waiting no more (0.9 s of 2.0 s), and still silent: hung
+    assert (r.node, r.kind) == (topo.PLANT, "hung")
+    live.status(topo.PLANT, 2.05)
+    assert [(r.node, r.kind) for r in live.check(2.05)] == [(topo.PLANT, "back")]
 
 
 def test_a_node_started_elsewhere_is_lost_when_it_leaves_the_graph_unless_its_script_stopped_it() -> None:
@@ -251,49 +279,163 @@ def test_run_arrays_skip_messages_they_cannot_use_and_count_the_samples_left_inc
 # ---- liveness over DDS: hung and dead nodes -----------------------------------------------------
 
 
-@pytest.mark.dds
-@pytest.mark.parametrize("node", topo.NODES)
-def test_a_stopped_node_is_reported_hung_and_the_suite_stops_leaving_no_process(procs: Procs, node: str) -> None:
-    """SIGSTOP: the process exists but is silent, and its DDS participant is frozen too."""
-    suite = _start(procs, my_domain(0), *PER_NODE_RUN)
+#: The nodes without whose output the controller sends no command in realtime: the controller
+#: itself, and the reference generator once the last window it sent runs out (the controller
+#: skips a sample no window covers). Without the process model (the bias is held) or the
+#: kinematics (the controller evaluates the task state itself) the commands go on.
+COMMAND_CHAIN = (topo.CONTROLLER, topo.REFERENCE)
+#: Realtime at 250 Hz: the rate this 2-core machine keeps (docs/performance.md), so that late
+#: commands of an overloaded loop are not taken for lost ones.
+REALTIME_TS_S = 0.004
+#: How long a suite with ``--on-fault stay`` is left up after the fault.
+STAY_S = 1.5
+
+
+def _realtime_params(tmp_path: Path) -> Path:
+    """config/suite.yaml in realtime, the controller at 250 Hz (config/controller.yaml otherwise)."""
+    ctl = yaml.safe_load((CONFIG / "controller.yaml").read_text())
+    ctl["sample_time_s"] = REALTIME_TS_S
+    ctl_path = tmp_path / "controller.yaml"
+    ctl_path.write_text(yaml.safe_dump(ctl, sort_keys=False))
+    return _params(tmp_path, {"/**": {"controller_config": str(ctl_path)}})
+
+
+def _bag_samples(bag: Path) -> dict[str, dict[int, tuple[int, Any]]]:
+    """Per topic, the recorded messages by header stamp (the first of each) with their log time
+    (the recorder's wall clock, ns): the bag read by rosbags, each message decoded by rclpy."""
+    from rclpy.serialization import deserialize_message
+    from rosbags.rosbag2 import Reader
+
+    from pnmpc_ros.bag.types import message_class
+
+    out: dict[str, dict[int, tuple[int, Any]]] = {}
+    with Reader(bag) as reader:
+        for conn, log_ns, raw in reader.messages():
+            msg = deserialize_message(bytes(raw), message_class(conn.msgtype))
+            if hasattr(msg, "header"):
+                out.setdefault(conn.topic, {}).setdefault(m.from_stamp(msg.header.stamp), (log_ns, msg))
+    return out
+
+
+@dataclass
+class SafeRecord:
+    """What a recorded run says of the commands and of SAFE."""
+
+    last_command_ns: int  # the newest command's stamp (sim time)
+    last_command_log_ns: int  # ... and when the recorder had it (wall clock)
+    safe_entries_ns: list[int]  # every entry into SAFE (sim time), from /plant/diagnostics
+    energy: list[float]  # the kinetic energy of every recorded sample from the first entry after the last command
+
+
+def _safe_record(model: RobotModel, bag: Path) -> SafeRecord:
+    from pnmpc_core.model import kinetic_energy
+
+    samples = _bag_samples(bag)
+    commands = samples[topo.COMMAND.name]
+    last = max(commands)
+    entries, was_safe = [], False
+    for ns in sorted(samples.get(topo.PLANT_DIAGNOSTICS.name, {})):
+        st = samples[topo.PLANT_DIAGNOSTICS.name][ns][1].status[0]
+        safe = {kv.key: kv.value for kv in st.values}.get("safe") == "True"
+        if safe and not was_safe:
+            entries.append(ns)
+        was_safe = safe
+    js, odom = samples.get(topo.JOINT_STATES.name, {}), samples.get(topo.BASE_ODOM.name, {})
+    after = [ns for ns in entries if ns > last]
+    ws = model.create_workspace()
+    energy = []
+    if after:
+        for ns in sorted(set(js) & set(odom)):
+            if ns >= after[0]:
+                q, v = m.state_from_msgs(model.layout, js[ns][1], odom[ns][1])
+                energy.append(kinetic_energy(model, ws, q, v))
+    return SafeRecord(last, commands[last][0], entries, energy)
+
+
+def _check_fault_run(procs: Procs, tmp_path: Path, node: str, sig: signal.Signals, report: str, bound_s: float) -> None:
+    """A realtime run with ``--record``; ``sig`` to ``node`` once the loop runs. The start script
+    reports ``report`` within ``bound_s`` (plus SLACK_S). A SIGSTOP is met with the default
+    policy (every node stopped at once, exit 1); after a SIGKILL the suite stays up
+    (``--on-fault stay``) for STAY_S, then a Ctrl-C ends it with exit 1. Either way no process is
+    left. Where the commands stop (:data:`COMMAND_CHAIN`), the plant is in SAFE within
+    command_timeout_samples + 1 periods of the last one, and its kinetic energy does not rise from
+    then on; elsewhere the commands go on after the fault."""
+    bag = tmp_path / "bag"
+    params = str(_realtime_params(tmp_path))
+    policy = ("--on-fault", "stay") if sig == signal.SIGKILL else ()
+    args = (*PER_NODE_RUN, "--mode", "realtime", "--params-file", params, "--record", str(bag), *policy)
+    suite = _start(procs, my_domain(0), *args)
     suite.wait_line("nodes up", 90)
+    time.sleep(1.5)  # the loop runs, commands flow
     pid = _nodes(procs)[node]
-    t0 = time.monotonic()
-    os.kill(pid, signal.SIGSTOP)
-    # Bounded wait: the report is due at most period + 1 s after the SIGSTOP, plus SLACK_S.
-    after = _wait_stderr(suite, f"node hung: {node}", HUNG_BOUND_S + SLACK_S)
+    t0, t0_ns = time.monotonic(), time.time_ns()
+    os.kill(pid, sig)
+    after = _wait_stderr(suite, report, bound_s + SLACK_S)  # bounded wait
     assert after is not None, suite.stderr
-    code = suite.wait(timeout=30)
+    if policy:
+        time.sleep(STAY_S)
+        assert suite.poll() is None, suite.stderr  # stayed up
+        code = suite.interrupt(timeout=30)
+    else:
+        code = suite.wait(timeout=30)
     exited = time.monotonic() - t0
     assert code == 1, suite.stderr
     left = _nodes(procs)
-    assert left == {}, left  # the hung one too (SIGCONT + SIGINT, else SIGKILL)
+    assert left == {}, left  # a stopped one too (SIGCONT + SIGINT, else SIGKILL)
+    assert wait_until(lambda: procs.tagged() == [], 30), procs.tagged()  # the recorder too
     assert "Traceback" not in suite.stderr
-    _report(
-        f"SIGSTOP {node}: {_line(suite, 'node hung')!r} {after:.2f} s after the signal; "
-        f"exit {code} {exited:.2f} s after it; processes left: {len(left)}"
+    what = (
+        f"{sig.name} {node} (realtime, 250 Hz{', --on-fault stay' if policy else ''}): "
+        f"{_line(suite, report)!r} {after:.2f} s after the signal; exit {code} {exited:.2f} s after it; "
+        "processes left: 0"
     )
+    if node == topo.PLANT:
+        _report(what)
+        return
+    rec = _safe_record(RobotModel.from_yaml(CONFIG / "robot.yaml"), bag)
+    before = [ns for ns in rec.safe_entries_ns if ns <= rec.last_command_ns]
+    if node in COMMAND_CHAIN:
+        entry = next((ns for ns in rec.safe_entries_ns if ns > rec.last_command_ns), None)
+        assert entry is not None, f"no SAFE after the last command; {suite.stderr[-2000:]}"
+        periods = (entry - rec.last_command_ns) / (REALTIME_TS_S * 1e9)
+        timeout = 3  # the plant's command_timeout_samples default (nodes/parameters.py)
+        assert 0 < periods <= timeout + 1, periods
+        if sig == signal.SIGSTOP:  # a second of SAFE before the report: the start script said so
+            assert f"{topo.PLANT} in SAFE" in suite.stderr
+        e = np.array(rec.energy)
+        assert len(e) >= 5, len(e)  # samples recorded in SAFE, before the plant stopped
+        rises = np.diff(e) > 1e-9 * max(float(e[0]), 1e-12)
+        assert not rises.any(), (e[:20], np.flatnonzero(rises))
+        what += (
+            f"; SAFE {periods:.0f} periods after the last command; kinetic energy over {len(e)} recorded "
+            f"samples in SAFE {e[0]:.3g} J -> {e[-1]:.3g} J, never rising"
+        )
+    else:
+        # The controller goes on commanding without this node: up to the stop.
+        went_on_s = (rec.last_command_log_ns - t0_ns) * 1e-9
+        assert went_on_s >= (0.5 if sig == signal.SIGSTOP else STAY_S - 0.5), went_on_s
+        what += f"; commands went on for {went_on_s:.2f} s after the signal"
+    if before:
+        what += f"; {len(before)} SAFE entries before the fault (late commands)"
+    _report(what)
 
 
 @pytest.mark.dds
 @pytest.mark.parametrize("node", topo.NODES)
-def test_a_killed_node_is_reported_dead_and_the_suite_stops_leaving_no_process(procs: Procs, node: str) -> None:
-    suite = _start(procs, my_domain(1), *PER_NODE_RUN)
-    suite.wait_line("nodes up", 90)
-    pid = _nodes(procs)[node]
-    t0 = time.monotonic()
-    os.kill(pid, signal.SIGKILL)
-    after = _wait_stderr(suite, f"node died: {node} (exit -9)", DEATH_BOUND_S + SLACK_S)  # bounded wait
-    assert after is not None, suite.stderr
-    code = suite.wait(timeout=30)
-    exited = time.monotonic() - t0
-    assert code == 1, suite.stderr
-    left = _nodes(procs)
-    assert left == {}, left
-    _report(
-        f"SIGKILL {node}: {_line(suite, 'node died')!r} {after:.2f} s after the signal; "
-        f"exit {code} {exited:.2f} s after it; processes left: {len(left)}"
-    )
+def test_in_realtime_a_stopped_node_is_reported_hung_the_plant_holds_safe_and_the_suite_stops(
+    procs: Procs, tmp_path, node: str
+) -> None:
+    """SIGSTOP: the process exists but is silent, and its DDS participant is frozen too. The
+    report is due at most 1 s (the status period and HUNG_AFTER_S) after the signal."""
+    _check_fault_run(procs, tmp_path, node, signal.SIGSTOP, f"node hung: {node}", HUNG_BOUND_S)
+
+
+@pytest.mark.dds
+@pytest.mark.parametrize("node", topo.NODES)
+def test_in_realtime_a_killed_node_is_reported_dead_the_plant_holds_safe_and_the_suite_stops(
+    procs: Procs, tmp_path, node: str
+) -> None:
+    _check_fault_run(procs, tmp_path, node, signal.SIGKILL, f"node died: {node} (exit -9)", DEATH_BOUND_S)
 
 
 @pytest.mark.dds
@@ -366,18 +508,26 @@ def test_the_nodes_end_when_their_start_script_is_killed(procs: Procs) -> None:
 
 
 @pytest.mark.dds
-def test_the_recorder_ends_when_its_start_script_is_killed(procs: Procs, tmp_path) -> None:
-    recorder = Path(__file__).parents[1] / "src" / "pnmpc_ros" / "bag" / "recorder.py"
-    if "die_with_parent" not in recorder.read_text():
-        pytest.skip("src/pnmpc_ros/bag/recorder.py does not call pnmpc_ros.lifeline.die_with_parent yet")
-    suite = _start(procs, my_domain(5), "--nodes", topo.REFERENCE, *PER_NODE_RUN, "--record", str(tmp_path / "b"))
+def test_the_recorder_finishes_its_bag_and_ends_when_its_start_script_is_killed(procs: Procs, tmp_path) -> None:
+    from rosbags.rosbag2 import Reader
+
+    bag = tmp_path / "b"
+    suite = _start(procs, my_domain(5), "--nodes", topo.REFERENCE, *PER_NODE_RUN, "--record", str(bag))
     suite.wait_line("nodes up", 90)
+    time.sleep(1.0)  # a few node statuses in the bag
     t0 = time.monotonic()
     suite.send_signal(signal.SIGKILL)
     # Bounded wait: gone within 2 s, as the nodes.
     assert wait_until(lambda: procs.tagged() == [], ORPHAN_BOUND_S + SLACK_S, poll_s=0.02), procs.tagged()
+    gone = time.monotonic() - t0
+    # The death signal is SIGTERM, which the recorder takes as a stop: the summary is written,
+    # so rosbags (which refuses a bag without one) opens it.
+    with Reader(bag) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    assert counts.get(topo.NODE_STATUS.name, 0) >= 1, counts
     _report(
-        f"SIGKILL of a start script with --record: its node and recorder gone {time.monotonic() - t0:.2f} s after it"
+        f"SIGKILL of a start script with --record: its node and recorder gone {gone:.2f} s after it; "
+        f"the bag finished (rosbags opens it: {sum(counts.values())} messages)"
     )
 
 

@@ -35,6 +35,7 @@ from ..argtypes import (
     non_negative_float,
     positive_float,
 )
+from ..lifeline import die_with_parent
 from ..sched import set_fifo_priority
 from ..wiring import topology as topo
 from .errors import BagError
@@ -222,6 +223,12 @@ def _check_args(ap: argparse.ArgumentParser, args: argparse.Namespace) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    # Ctrl-C and SIGTERM close the bag (its summary written); started by a start script, the
+    # recorder gets SIGTERM when the script dies, so its bag is finished even then.
+    stop = threading.Event()
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    die_with_parent("pnmpc record")
     ap = build_parser()
     args = ap.parse_args(list(sys.argv[1:] if argv is None else argv))
     _check_args(ap, args)
@@ -232,9 +239,6 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"pnmpc record: error: {exc}", file=sys.stderr)
         return 2
     rclpy.init(args=[sys.argv[0]], signal_handler_options=rclpy.signals.SignalHandlerOptions.NO)
-    stop = threading.Event()
-    signal.signal(signal.SIGINT, lambda *_: stop.set())
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
     rec = Recorder(writer, args.topics, flush_period_s=args.flush_period)
     if args.realtime_priority:
         refused = set_fifo_priority(args.realtime_priority)

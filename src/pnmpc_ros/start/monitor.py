@@ -1,5 +1,5 @@
 """The start script's view of the running suite: graph, sim time, controller health, which
-nodes are alive (their status, 1 Hz each), and (with ``--out``) a recording of the run, from
+nodes are alive (their status, 4 Hz each), and (with ``--out``) a recording of the run, from
 which it writes the same outputs and figures as ``pnmpc simulate``.
 
 Nothing a message holds can end the monitor: a message it cannot use (an empty status list, a
@@ -36,8 +36,8 @@ from ..wiring import topology as topo
 from ..wiring.run_arrays import run_arrays, run_topics
 
 #: A node is hung (or, on another host, lost) when its status has been silent this long beyond
-#: its period.
-HUNG_AFTER_S = 1.0
+#: its period: 1 s of silence in all.
+HUNG_AFTER_S = 0.75
 #: A node on another host that has left the graph for this long is lost (unless its start
 #: script said it stops it).
 LEFT_GRAPH_S = 0.5
@@ -50,18 +50,6 @@ WATCHER_STALL_S = 0.2
 STOPPED_HOLD_S = 7.0
 #: A stamp (/clock, /diagnostics) further ahead of the newest one than this is not believed.
 MAX_STAMP_JUMP_NS = 1000 * 1_000_000_000
-#: Where a start script says that it stops its nodes (its monitor publishes it, and the monitors
-#: of the start scripts on other hosts listen): one DiagnosticArray, status "pnmpc_start", message
-#: "stopping", value "nodes" the names. (Not on /pnmpc/node_status, whose every message is a
-#: node's publication counts, which the bag tests check message by message.)
-START_STATUS = topo.Topic(
-    "/pnmpc/start_status",
-    "diagnostic_msgs/msg/DiagnosticArray",
-    "pnmpc start (its monitor)",
-    "once, when a start script stops its nodes",
-    topo.RELIABLE,
-    "a start script stops these nodes (status pnmpc_start, message stopping, value nodes)",
-)
 START_STATUS_NAME = "pnmpc_start"
 STOPPING = "stopping"
 #: How long the announcement may wait for the other start scripts to have it.
@@ -73,12 +61,34 @@ def plausible_stamp(ns: int, newest_ns: int) -> bool:
     return 0 <= ns <= newest_ns + MAX_STAMP_JUMP_NS
 
 
+#: A silent node started here whose main thread spent at least this share of the silence waiting
+#: in the run queue for a CPU is starved (a warning), not hung (a fault).
+STARVED_SHARE = 0.5
+
+#: A node's main thread's scheduler figures (ns on a CPU, ns runnable but waiting for one), or
+#: None when they cannot be read: :func:`read_schedstat`, or whatever a test gives.
+SchedStat = Callable[[str], "tuple[int, int] | None"]
+
+
+def read_schedstat(pid: int) -> tuple[int, int] | None:
+    """``/proc/PID/schedstat`` of a process's main thread, the one that spins a node's executor
+    and so publishes its status: (ns on a CPU, ns waiting in the run queue); None if unreadable
+    (the process is gone, or no such file: not Linux, or a kernel without schedstats)."""
+    try:
+        with open(f"/proc/{pid}/schedstat", encoding="ascii") as f:
+            run, wait, *_ = f.read().split()
+        return int(run), int(wait)
+    except (OSError, ValueError):
+        return None
+
+
 @dataclass(frozen=True)
 class Report:
     """Something the liveness watch has to say about a node: ``kind`` is ``hung`` (started here,
-    silent), ``lost`` (started elsewhere, silent or gone from the graph), ``back`` (answering
-    again), ``stopped`` (its start script elsewhere said it stops it) or ``watching`` (a node
-    started elsewhere, seen for the first time)."""
+    silent), ``starved`` (started here, silent while waiting for a CPU: a warning), ``lost``
+    (started elsewhere, silent or gone from the graph), ``back`` (answering again), ``stopped``
+    (its start script elsewhere said it stops it) or ``watching`` (a node started elsewhere, seen
+    for the first time)."""
 
     node: str
     kind: str
@@ -100,13 +110,27 @@ class Liveness:
     seconds more. A node started elsewhere is lost when its status is as silent, or when it has
     left the graph, unless its start script announced that it stops it (:meth:`stopped`).
     Silences are measured while the watcher itself runs (:meth:`beat`): a stall of the start
-    script (a status may have waited in its queue meanwhile) does not count."""
+    script (a status may have waited in its queue meanwhile) does not count.
+
+    With ``sched`` (:data:`SchedStat`), a silent node started here whose main thread spent
+    :data:`STARVED_SHARE` of the silence runnable but waiting for a CPU is reported ``starved``,
+    once, and not hung: on an overloaded machine (a realtime loop beyond the cores, a flood of
+    messages) the node is alive but not scheduled, and stopping the suite for it would be wrong.
+    A stopped (SIGSTOP) or deadlocked process is not runnable, and one spinning in a loop is on a
+    CPU: both are hung."""
 
     def __init__(
-        self, local: Iterable[str], period_s: float = topo.NODE_STATUS_PERIOD_S, hung_after_s: float = HUNG_AFTER_S
+        self,
+        local: Iterable[str],
+        period_s: float = topo.NODE_STATUS_PERIOD_S,
+        hung_after_s: float = HUNG_AFTER_S,
+        sched: SchedStat | None = None,
     ) -> None:
         self.local = set(local)
         self.limit_s = period_s + hung_after_s
+        self._sched = sched
+        self._sched_at: dict[str, tuple[int, int]] = {}  # node -> its schedstat when its newest status came
+        self._starved: set[str] = set()  # reported starved, not answering yet
         self._lock = threading.Lock()
         # node -> when its newest status arrived, and the watcher's total stall then
         self._status: dict[str, tuple[float, float]] = {}
@@ -145,6 +169,10 @@ class Liveness:
                 del self._stopped[node]  # started again: watched from here, in the graph once it shows
                 self._left_at.pop(node, None)
             self._status[node] = (t, self._stalled_until(t))
+        if self._sched is not None and node in self.local:
+            figures = self._sched(node)
+            if figures is not None:
+                self._sched_at[node] = figures
 
     def stopped(self, nodes: Iterable[str], t: float) -> None:
         """The start script of ``nodes`` said at ``t`` that it stops them (those started elsewhere count)."""
@@ -189,16 +217,38 @@ class Liveness:
                     why = f"no status for {t - last[0]:.1f} s"
                 elif not local and left is not None and n not in self._in_graph and self._quiet(left, t) > LEFT_GRAPH_S:
                     why = "left the graph"
+                if why and local and last is not None and n not in self._faulty:
+                    waited = self._waited(n)
+                    if waited is not None and waited >= STARVED_SHARE * self._quiet(last, t):
+                        if n not in self._starved:
+                            self._starved.add(n)
+                            out.append(
+                                Report(
+                                    n, "starved", f"node starved: {n} ({why}, {waited:.1f} s of it waiting for a CPU)"
+                                )
+                            )
+                        continue
                 if why and n not in self._faulty:
                     self._faulty.add(n)
+                    self._starved.discard(n)
                     if local:
                         out.append(Report(n, "hung", f"node hung: {n} ({why})"))
                     else:
                         out.append(Report(n, "lost", f"node lost: {n} ({why}; started elsewhere)"))
-                elif not why and n in self._faulty:
+                elif not why and n in self._faulty | self._starved:
                     self._faulty.discard(n)
+                    self._starved.discard(n)
                     out.append(Report(n, "back", f"node back: {n}"))
         return out
+
+    def _waited(self, node: str) -> float | None:
+        """Seconds the node's main thread has waited for a CPU since its newest status (None: unknown)."""
+        if self._sched is None or node not in self._sched_at:
+            return None
+        now = self._sched(node)
+        if now is None:
+            return None
+        return (now[1] - self._sched_at[node][1]) * 1e-9
 
 
 def _recording_qos(topic: topo.Topic, mode: str) -> QoSProfile:
@@ -220,13 +270,18 @@ def _decode(raw: bytes, msg_type: type) -> object | None:
 
 class Monitor(Node):
     def __init__(
-        self, expected: set[str], model: RobotModel | None = None, arm: str = "left", mode: str = "lockstep"
+        self,
+        expected: set[str],
+        model: RobotModel | None = None,
+        arm: str = "left",
+        mode: str = "lockstep",
+        sched: SchedStat | None = None,
     ) -> None:
-        """Watch the nodes ``expected`` (started here) and every other suite node it sees; with a
-        ``model``, also record the run to write it (--out)."""
+        """Watch the nodes ``expected`` (started here; ``sched`` reads their scheduler figures) and
+        every other suite node it sees; with a ``model``, also record the run to write it (--out)."""
         super().__init__("pnmpc_start_monitor")
         self.expected = expected
-        self.liveness = Liveness(expected)
+        self.liveness = Liveness(expected, sched=sched)
         self._clock_ns = 0
         self._answered_ns = 0
         self.diag: dict[str, str] = {}
@@ -250,8 +305,15 @@ class Monitor(Node):
         self.create_subscription(
             DiagnosticArray, topo.NODE_STATUS.name, self._on_status, topo.NODE_STATUS.qos, raw=True
         )
-        self.create_subscription(DiagnosticArray, START_STATUS.name, self._on_start_status, START_STATUS.qos, raw=True)
-        self._p_start = self.create_publisher(DiagnosticArray, START_STATUS.name, START_STATUS.qos)
+        self.create_subscription(
+            DiagnosticArray, topo.START_STATUS.name, self._on_start_status, topo.START_STATUS.qos, raw=True
+        )
+        #: The plant's state as its diagnostics say: "" (commanded), "SAFE" or "stalled".
+        self.plant_state = ""
+        self.create_subscription(
+            DiagnosticArray, topo.PLANT_DIAGNOSTICS.name, self._on_plant_diag, topo.PLANT_DIAGNOSTICS.qos, raw=True
+        )
+        self._p_start = self.create_publisher(DiagnosticArray, topo.START_STATUS.name, topo.START_STATUS.qos)
         if model is not None:
             # Serialized subscriptions: a callback only appends bytes, decoded after the run.
             def keep(key: str) -> Callable[[bytes], None]:
@@ -304,6 +366,23 @@ class Monitor(Node):
         for st in msg.status:
             self.liveness.status(st.name, t)
 
+    def _on_plant_diag(self, raw: bytes) -> None:
+        """The plant's SAFE and stall flags (1 Hz, and at once on every change of SAFE)."""
+        msg = _decode(raw, DiagnosticArray)
+        if not isinstance(msg, DiagnosticArray) or not msg.status:
+            self.malformed += 1
+            return
+        ours = [st for st in msg.status if st.name == topo.PLANT]
+        if not ours:
+            return  # another publisher's: not ours to judge
+        values = {kv.key: kv.value for kv in ours[-1].values}
+        if values.get("safe") == "True":
+            self.plant_state = "SAFE"
+        elif values.get("stalled") == "True":
+            self.plant_state = "stalled"
+        else:
+            self.plant_state = ""
+
     def _on_start_status(self, raw: bytes) -> None:
         msg = _decode(raw, DiagnosticArray)
         if not isinstance(msg, DiagnosticArray) or not msg.status:
@@ -344,7 +423,7 @@ class Monitor(Node):
         self.variant = values.get("variant", self.variant)
 
     def announce_stopping(self, nodes: Iterable[str]) -> None:
-        """Say (:data:`START_STATUS`) that this start script stops ``nodes``: the start scripts on
+        """Say (:data:`topo.START_STATUS`) that this start script stops ``nodes``: the start scripts on
         other hosts then know that they were stopped, not lost. Waits up to
         :data:`ANNOUNCE_WAIT_S` for them to have it."""
         names = " ".join(sorted(nodes))
@@ -391,8 +470,9 @@ class Monitor(Node):
                 return "-"
 
         bad = f"  malformed {self.malformed}" if self.malformed else ""
+        plant = f"plant {self.plant_state}  " if self.plant_state else ""
         return (
-            f"t = {self.sim_time:7.3f} s  error {num('position_error_m', 1e3, '.4f')} mm  "
+            f"{plant}t = {self.sim_time:7.3f} s  error {num('position_error_m', 1e3, '.4f')} mm  "
             f"solve {num('solve_time_ms')} ms  step {num('step_time_ms')} ms  "
             f"fallbacks {self.fallbacks} of {self.samples}{bad}"
         )

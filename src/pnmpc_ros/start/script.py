@@ -242,6 +242,18 @@ class Suite:
             os.close(fd)
         return b"".join(chunks).decode(errors="replace").strip()
 
+    def schedstat(self, name: str) -> tuple[int, int] | None:
+        """The scheduler figures of the process ``name`` (:func:`~.monitor.read_schedstat`), if it runs."""
+        from .monitor import read_schedstat  # the monitor's module imports rclpy: only once running
+
+        p = self.procs.get(name)
+        return None if p is None or p.returncode is not None else read_schedstat(p.pid)
+
+    def exit_status(self, name: str) -> int | None:
+        """The exit status of the process ``name`` (None: not started, or still running)."""
+        p = self.procs.get(name)
+        return None if p is None else p.poll()
+
     def running(self) -> list[str]:
         return [n for n, p in self.procs.items() if p.poll() is None]
 
@@ -342,6 +354,9 @@ class Run:
         for report in live.check(now):
             if report.fault and report.node in self.suite.procs and self.suite.procs[report.node].poll() is not None:
                 continue  # a process that has exited is a death, reported as one
+            if report.kind == "starved":  # alive, not scheduled: a warning, no fault
+                self._say(f"warning: {report.text}", error=True)
+                continue
             self._say(f"{report.text}; {then}" if report.fault else report.text, error=report.fault)
             if report.fault:
                 self.faults += 1
@@ -450,7 +465,7 @@ def _run(
     # monitor's thread and leave the nodes running.
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     # The monitor exists before the nodes do, so that the plant's first samples find it matched.
-    monitor = Monitor(set(args.nodes), run_model, arm, mode=args.mode)
+    monitor = Monitor(set(args.nodes), run_model, arm, mode=args.mode, sched=suite.schedstat)
     # The events executor: ~20 us a message, against ~100-300 us for the single-threaded one, whose
     # lag behind the lockstep loop cost the recording (--out) samples (the writers keep 100).
     executor = EventsExecutor()
@@ -491,6 +506,10 @@ def _run(
             monitor.announce_stopping(suite.running())
         # After a fault the rest get half a second: the whole reaction must fit in one.
         suite.stop(STOP_GRACE_S if clean or code == 2 else DEATH_GRACE_S)
+        rec_code = suite.exit_status(RECORDER)
+        if rec_code not in (None, 0) and code == 0:  # e.g. it could not write the bag's summary
+            print(f"pnmpc start: error: the recorder of {args.record} ended with exit {rec_code}", file=sys.stderr)
+            code = 1
         if not args.quiet and run.up:
             print("\n" + monitor.status_line(), flush=True)
         if out is not None and clean and run.up:
@@ -559,6 +578,7 @@ def _start_and_watch(
     )
     run.up = True
     last_line = 0.0
+    plant_state = ""
     while True:
         code = run.poll()
         if code is not None:
@@ -566,7 +586,14 @@ def _start_and_watch(
         if stop.sleep(0.05):
             return 0
         now = time.monotonic()
-        if not args.quiet and now - last_line >= (0.2 if run.tty else 1.0):
+        changed = monitor.plant_state != plant_state
+        if changed:  # SAFE, or out of it: said at once, --quiet or not
+            was, plant_state = plant_state, monitor.plant_state
+            what = f"in {plant_state}" if plant_state else f"out of {was}"
+            if plant_state == "SAFE":
+                what += " (no valid command: rate damping)"
+            print(f"pnmpc start: {PLANT} {what}", file=sys.stderr, flush=True)
+        if not args.quiet and (changed or now - last_line >= (0.2 if run.tty else 1.0)):
             print(monitor.status_line(), end="\r" if run.tty else "\n", flush=True)
             last_line = now
         if (

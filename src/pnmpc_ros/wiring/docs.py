@@ -43,6 +43,18 @@ def render_topics() -> str:
         )
     lines += [
         "",
+        "The start scripts' own topic (not in every run: only when a start script stops its nodes):",
+        "",
+        "| topic | type | publisher | subscribers | rate | QoS | content |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for t in topo.START_SCRIPT_TOPICS:
+        subs = ", ".join(f"`{s}`" for s in t.subscribers)
+        lines.append(
+            f"| `{t.name}` | `{t.type}` | `{t.publisher}` | {subs} | {t.rate} | {t.qos_name} | {t.description} |"
+        )
+    lines += [
+        "",
         "## The loop",
         "",
         "```",

@@ -172,12 +172,14 @@ PLANT_DIAGNOSTICS = Topic(
 )
 #: Published by every suite node (``publisher`` names no single one).
 EVERY_NODE = "every node"
-NODE_STATUS_PERIOD_S = 1.0
+#: Every node's status is its heartbeat too: the start script reports a node hung when its
+#: status has been silent for 1 s (four periods).
+NODE_STATUS_PERIOD_S = 0.25
 NODE_STATUS = Topic(
     "/pnmpc/node_status",
     "diagnostic_msgs/msg/DiagnosticArray",
     EVERY_NODE,
-    "1 Hz (wall), per node",
+    "4 Hz (wall), per node",
     RELIABLE,
     "per node: how many messages it has published on each of its topics, and refused on each (per reason)",
 )
@@ -197,6 +199,25 @@ MARKERS = Topic(
     RELIABLE,
     "the paper's prisms, posed, for rviz2 and Foxglove",
 )
+
+
+#: Not a suite node: the start script (``pnmpc start``), through its monitor.
+START_SCRIPT = "pnmpc start"
+#: Where a start script says that it stops its nodes, so that the start scripts on other hosts
+#: (``--nodes``) know them stopped, not lost. Not on /pnmpc/node_status, whose every message is a
+#: node's publication counts (the bag tests check them message by message). Published only when a
+#: start script stops, so not among :func:`all_topics`, the topics every run has.
+START_STATUS = Topic(
+    "/pnmpc/start_status",
+    "diagnostic_msgs/msg/DiagnosticArray",
+    START_SCRIPT,
+    "once, when a start script stops its nodes",
+    RELIABLE,
+    "a start script stops these nodes: status `pnmpc_start`, message `stopping`, value `nodes` their names",
+    subscribers=(START_SCRIPT,),
+)
+#: The topics of the start scripts themselves.
+START_SCRIPT_TOPICS: tuple[Topic, ...] = (START_STATUS,)
 
 
 def ee_pose_topic(arm: str) -> Topic:
