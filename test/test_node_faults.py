@@ -383,3 +383,35 @@ def test_in_realtime_the_plant_enters_safe_without_commands_and_energy_does_not_
         plant.poll()
     assert not plant.safe
     assert plant.counts["safe_entries"] == 1
+
+
+def test_in_realtime_late_commands_are_held_and_keep_the_plant_out_of_safe(model) -> None:
+    """A controller that answers every sample a tick late is slow, not lost: its commands are
+    held, counted late, and the watchdog does not fire; once they stop, SAFE follows."""
+    from test_node_logic import FakeClock, FakePublishers
+
+    plant_model = Plant(
+        model.description, load_plant_settings(CONFIG / "plant.yaml"), joint_order=model.layout.joint_names
+    )
+    plant_model.reset(*model.initial_state())
+    pubs, clock = FakePublishers(), FakeClock()
+    settings = PlantLoopSettings(command_timeout_samples=3, command_resume_samples=3)
+    plant = PlantLogic(model.layout, plant_model, TS, "realtime", settings, pubs, now=clock)
+    plant.poll()
+    tau = np.full(model.layout.n_v, 0.1)
+    for _ in range(20):
+        previous = plant.ns
+        clock.t += TS
+        plant.poll()  # the tick: the sample goes out with no command for it yet
+        plant.on_command(m.command_msg(model.layout, previous, tau))  # the answer to the sample before
+    assert not plant.safe
+    assert plant.counts["safe_entries"] == 0
+    assert plant.counts["late"] >= 19
+    np.testing.assert_array_equal(plant.tau, tau)  # held, not refused
+    clock.t += TS
+    plant.poll()  # takes the last answer
+    for _ in range(3):  # no more commands: SAFE at the third tick without one
+        assert not plant.safe
+        clock.t += TS
+        plant.poll()
+    assert plant.safe

@@ -219,15 +219,15 @@ PLANT: tuple[Param, ...] = (
         "command_timeout_samples",
         int,
         3,
-        "realtime: after this many ticks without a valid command for the sample, the plant enters SAFE "
-        "(rate damping within the limits, which cannot add energy)",
+        "realtime: after this many ticks in a row without a new valid command (a late one counts), the plant "
+        "enters SAFE (rate damping within the limits, which cannot add energy)",
         check=_int_range(1, 10_000),
     ),
     Param(
         "command_resume_samples",
         int,
         3,
-        "realtime: the plant leaves SAFE after this many on-time valid commands in a row",
+        "realtime: the plant leaves SAFE after this many ticks in a row with a new valid command",
         check=_int_range(1, 10_000),
     ),
     Param(

@@ -92,13 +92,14 @@ class PlantLogic(SampleLogic):
         self.last_reject = ""
         self.tau = np.zeros(layout.n_v)  # the last valid command
         self.used_ns = -1  # the stamp of the last valid command taken
-        # Realtime watchdog: SAFE after command_timeout_samples ticks without a valid command for
-        # the sample; the safe law (rate damping) cannot add energy. Left after
-        # command_resume_samples on-time valid commands in a row.
+        # Realtime watchdog: SAFE after command_timeout_samples ticks in a row without a new valid
+        # command (late ones count: they are held); the safe law (rate damping) cannot add energy.
+        # Left after command_resume_samples ticks in a row with one.
         self.safe = False
         self.inertia = inertia  # M(q) for the safe law; without it SAFE applies zero torque
         self._missing = 0
-        self._on_time = 0
+        self._commanded = 0
+        self._fresh = False  # a valid command was taken since the last tick
         self.stalled = False  # lockstep: a sample has waited stall_report_s for its command
         self._sample_since = 0.0
         self._sample_cache: tuple[int, list[tuple[Publisher, Any]]] | None = None
@@ -199,6 +200,7 @@ class PlantLogic(SampleLogic):
                 self._refuse("duplicate", f"a second, different command for {ns * 1e-9:.4f} s")
                 continue
             self.tau, self.used_ns = tau, ns
+            self._fresh = True
             stamp = ns
         return stamp
 
@@ -324,36 +326,40 @@ class PlantLogic(SampleLogic):
             return
         if self._ahead:  # this sample's command came in time, and was integrated at once
             self._ahead = False
-            self._watch(on_time=True)
+            self._fresh = False
+            self._watch(commanded=True)
             self._publish_sample(tick, self._ahead_msgs)
             return
         if self.done:
             self._resend_final()
             return
-        on_time = self._take_command() == self.ns
-        if not on_time:
+        if self._take_command() != self.ns:
             self.counts["late"] += 1  # the command for this sample is not in: hold the last one
-        self._watch(on_time)
+        # The watchdog looks for a lost controller, not a late one: a valid command for an earlier
+        # sample (taken now, or on arrival) is held, and counts (a loop beyond its cores answers
+        # late, yet answers).
+        self._watch(self._fresh)
+        self._fresh = False
         if self._advance():
             self._publish_sample(tick)
 
-    def _watch(self, on_time: bool) -> None:
-        """The realtime watchdog: into SAFE after command_timeout_samples ticks without a valid
-        command for the sample, out after command_resume_samples on-time ones in a row; each
+    def _watch(self, commanded: bool) -> None:
+        """The realtime watchdog: into SAFE after command_timeout_samples ticks in a row without
+        a new valid command, out after command_resume_samples ticks in a row with one; each
         change goes out on /plant/diagnostics at once."""
-        if on_time:
-            self._missing, self._on_time = 0, self._on_time + 1
+        if commanded:
+            self._missing, self._commanded = 0, self._commanded + 1
         else:
-            self._missing, self._on_time = self._missing + 1, 0
+            self._missing, self._commanded = self._missing + 1, 0
         if not self.safe and self._missing >= self.settings.command_timeout_samples:
             self.safe = True
             self.counts["safe_entries"] += 1
             message = f"SAFE: no valid command for {self._missing} samples; rate damping until commands resume"
             self.log.error(message)
             self.housekeeping()
-        elif self.safe and self._on_time >= self.settings.command_resume_samples:
+        elif self.safe and self._commanded >= self.settings.command_resume_samples:
             self.safe = False
-            message = f"commands resumed ({self._on_time} on time): leaving SAFE"
+            message = f"commands resumed ({self._commanded} ticks in a row): leaving SAFE"
             self.log.info(message)
             self.housekeeping()
 
