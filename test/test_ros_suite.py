@@ -286,43 +286,16 @@ def test_plant_side_and_controller_side_on_two_hosts_close_the_loop(procs: Procs
     env = dict(os.environ, FASTDDS_BUILTIN_TRANSPORTS="UDPv4")  # over the veth, not shared memory
     env.pop("ROS_AUTOMATIC_DISCOVERY_RANGE", None)
     base = ["--domain-id", str(domain_id), "--quiet"]
+
+    def on_host(ns: str, nodes: tuple[str, ...], *args: str) -> list[str]:
+        """`pnmpc start` of ``nodes`` inside the network namespace ``ns`` (a host of its own)."""
+        return ["ip", "netns", "exec", ns, PNMPC, "start", "--nodes", *nodes, *args, *base]
+
     try:
-        ctl_side = procs.start(
-            [
-                "ip",
-                "netns",
-                "exec",
-                b,
-                PNMPC,
-                "start",
-                "--nodes",
-                topo.CONTROLLER,
-                topo.REFERENCE,
-                "--duration",
-                "0",
-                *base,
-            ],
-            env=env,
-        )
+        ctl_side = procs.start(on_host(b, (topo.CONTROLLER, topo.REFERENCE), "--duration", "0"), env=env)
         out = tmp_path / "host_a"
         plant_side = procs.run(
-            [
-                "ip",
-                "netns",
-                "exec",
-                a,
-                PNMPC,
-                "start",
-                "--nodes",
-                topo.PLANT,
-                topo.PROCESS,
-                topo.KINEMATICS,
-                "--duration",
-                "0.4",
-                "--out",
-                str(out),
-                *base,
-            ],
+            on_host(a, (topo.PLANT, topo.PROCESS, topo.KINEMATICS), "--duration", "0.4", "--out", str(out)),
             env=env,
             timeout=150,
         )
