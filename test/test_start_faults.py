@@ -585,12 +585,13 @@ def test_the_start_script_survives_malformed_diagnostics_and_clock_and_counts_th
     sent = json.loads(bad.stdout.splitlines()[-1])
     line = suite.wait_line("malformed", 30)  # the next status line counts them
     assert suite.poll() is None, suite.stderr  # still running: nothing ended it
-    assert line.startswith("t =   0.000 s"), line  # the bad clock was not believed
+    # The bad clock was not believed (the line may begin "plant stalled": it waits for a command).
+    assert "t =   0.000 s" in line, line
     code = suite.interrupt(timeout=30)
     assert code == 0, suite.stderr
     assert "Traceback" not in suite.stderr
     final = suite.stdout.strip().splitlines()[-1]
-    assert final.startswith("t =   0.000 s"), final
+    assert "t =   0.000 s" in final, final
     counted = int(final.rsplit("malformed", 1)[1])
     # Every bad node status is read (reliable, acknowledged before the helper left); of /clock
     # (best effort, keep last 1) and /diagnostics (the newest, once a second) some are.
