@@ -159,3 +159,40 @@ def test_start_record_and_plot_run_a_two_panda_robot_over_dds(tmp_path, procs) -
     assert res.returncode == 0, res.stderr
     assert (plot / "tracking.png").is_file()
     assert json.loads((plot / "metrics.json").read_text())["tracked_arm"] == "port"  # the robot's first arm
+
+
+def test_compare_and_simulate_commands_run_a_lone_ur5(tmp_path) -> None:
+    """`pnmpc compare` (and so `simulate`'s code path) on one 6-DoF arm: no null space, one end effector."""
+    import json
+    import subprocess
+    import sys
+
+    data = yaml.safe_load((EXAMPLES / "panda2_robot.yaml").read_text())
+    del data["payload"]
+    data["arms"] = [
+        {
+            "name": "ur5",
+            "mount": {"xyz_m": [0.0, 0.0, 0.15]},
+            "urdf": {
+                "file": "package://example-robot-data/robots/ur_description/urdf/ur5_robot.urdf",
+                "ee_link": "tool0",
+                "root_link": "base_link",
+            },
+            "initial_q_rad": [0.0, -1.0, 1.5, -0.5, 1.2, 0.3],
+        }
+    ]
+    ctl = yaml.safe_load((EXAMPLES / "panda2_controller.yaml").read_text())
+    ctl["reference"] = {"kind": "line", "arm": "ur5", "line": {"offset_m": [0.01, 0.0, 0.0], "duration_s": 0.1}}
+    out = tmp_path / "cmp"
+    cmd = [sys.executable, "-m", "pnmpc_ros.cli", "compare", "--variants", "pnmpc", "passivity", "--duration", "0.2"]
+    cmd += ["--config", str(write_yaml(tmp_path / "robot.yaml", data)), "--out", str(out), "--deadline", "0"]
+    cmd += ["--plant-config", str(EXAMPLES / "panda2_plant.yaml")]
+    cmd += ["--controller-config", str(write_yaml(tmp_path / "controller.yaml", ctl))]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    setup = json.loads((out / "comparison.json").read_text())["setup"]
+    assert setup.startswith("Scenario: line reference (ur5 arm), 0.2 s")
+    with np.load(out / "pnmpc" / "trajectory.npz") as z:
+        assert z["q"].shape[1] == 7 + 6
+        assert np.linalg.norm(z["ee_position"] - z["ee_reference"], axis=1).max() < 1e-3
+    assert (out / "pnmpc" / "tracking.png").stat().st_size > 10_000
