@@ -297,3 +297,15 @@ def test_arm_with_both_prisms_and_a_urdf_is_refused(tmp_path) -> None:
     data = _robot(1)
     data["arms"][0]["joints"] = yaml.safe_load((CONFIG / "robot.yaml").read_text())["arms"][0]["joints"]
     _expect(tmp_path, data, "arms[0].joints: give joints (the paper's prisms) or urdf, not both")
+
+
+def test_mesh_that_cannot_be_found_is_left_out_with_a_warning(tmp_path, caplog) -> None:
+    data = _robot(1)
+    data["arms"][0]["urdf"]["file"] = _bad_urdf(
+        tmp_path, lambda s: s.replace("meshes/collision/link3.stl", "meshes/collision/no_such_link3.stl")
+    )
+    with caplog.at_level(logging.WARNING, logger="pnmpc_core"):
+        model = _model(tmp_path, data)
+    assert "no_such_link3.stl" in caplog.text
+    assert "no_such_link3" not in model.urdf
+    assert model.layout.n_v == 13  # the link and its dynamics are still there

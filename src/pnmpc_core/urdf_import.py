@@ -15,7 +15,8 @@ locked at zero: its links keep their mass, it adds no degree of freedom, and a w
 it. A ``continuous`` joint becomes ``revolute`` with +-4 pi stops (so that Pinocchio gives it
 one coordinate, not cos/sin); the plant never enforces stops anyway. Mesh file names are
 resolved (``package://``, relative, ``file://``) to absolute ``file://`` URIs, so that the
-merged URDF stands on its own.
+merged URDF stands on its own; a mesh that cannot be found is left out with a warning (it is
+looks only).
 """
 
 from __future__ import annotations
@@ -258,17 +259,24 @@ def read_tree(file: str, *, root_link: str, ee_link: str | None, relative_to: Pa
             locked.append(name)
         out_joints.append(j)
     if locked:
-        _log.warning("%s: joints %s are off the arm's path: locked at zero (their links keep their mass)", path, locked)
-    link_copies = []
+        where = "off the arm's path" if ee_link is not None else "in the base"
+        _log.warning("%s: joints %s are %s: locked at zero (their links keep their mass)", path, locked, where)
+    link_copies, missing = [], []
     for name in keep_links:
         el = _copy(links[name])
-        for mesh in el.iter("mesh"):
-            uri = mesh.get("filename", "")
-            try:
-                mesh.set("filename", resolve_uri(uri, path.parent).as_uri())
-            except FileNotFoundError as exc:
-                raise _err(path, "file", f"link {name!r}: <mesh filename>: {exc}") from None
+        for tag in ("visual", "collision"):
+            for geom in el.findall(tag):
+                mesh = geom.find("geometry/mesh")
+                if mesh is None:
+                    continue
+                try:
+                    mesh.set("filename", resolve_uri(mesh.get("filename", ""), path.parent).as_uri())
+                except FileNotFoundError as exc:
+                    missing.append(f"link {name!r} <{tag}>: {exc}")
+                    el.remove(geom)  # looks only: the dynamics are the <inertial>
         link_copies.append(el)
+    if missing:
+        _log.warning("%s: meshes not found, their <visual>/<collision> left out: %s", path, "; ".join(missing))
     return UrdfTree(path, root, ee_link, tuple(chain), tuple(link_copies), tuple(out_joints), tuple(locked))
 
 
