@@ -157,8 +157,9 @@ def test_initial_configuration_solved_by_ik_puts_the_end_effector_at_the_pose() 
 def test_unreachable_ik_pose_is_an_error_naming_the_arm(tmp_path) -> None:
     data = yaml.safe_load(EXAMPLE.read_text())
     data["arms"][1]["initial_ee_pose"]["xyz_m"] = [3.0, 0.0, 0.5]
-    with pytest.raises(PnmpcError, match=re.escape("arms[1].initial_ee_pose (arm 'right'): no joint configuration")):
-        _model(tmp_path, data)
+    path = write_yaml(tmp_path / "robot.yaml", data)
+    with pytest.raises(PnmpcError, match=re.escape(f"{path}: arms[1].initial_ee_pose (arm 'right'): no joint config")):
+        RobotModel.from_yaml(path)
 
 
 def test_six_dof_arm_alone_has_no_null_space(tmp_path) -> None:

@@ -63,7 +63,10 @@ class RobotModel:
     def __init__(self, description: RobotDescription) -> None:
         self.description = description
         self.urdf = build_urdf(description)
-        self.pin_model: pin.Model = pin.buildModelFromXML(self.urdf, pin.JointModelFreeFlyer())
+        try:
+            self.pin_model: pin.Model = pin.buildModelFromXML(self.urdf, pin.JointModelFreeFlyer())
+        except (RuntimeError, ValueError) as exc:  # urdfdom's or Pinocchio's refusal of the merged URDF
+            raise PnmpcError(f"Pinocchio refused the robot's URDF: {exc}") from None
         self.pin_model.gravity = pin.Motion.Zero()  # free flight: orbital dynamics neglected, as in the paper
         m = self.pin_model
         arm_q, arm_v, arm_task = [], [], []
@@ -96,7 +99,11 @@ class RobotModel:
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> RobotModel:
-        return cls(load_robot_description(path))
+        description = load_robot_description(path)
+        try:
+            return cls(description)
+        except PnmpcError as exc:  # built from a valid description, yet refused: say which file
+            raise PnmpcError(f"{path}: {exc}") from None
 
     def _initial_configuration(self) -> np.ndarray:
         sc = self.description.spacecraft
