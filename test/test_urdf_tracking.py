@@ -196,3 +196,30 @@ def test_compare_and_simulate_commands_run_a_lone_ur5(tmp_path) -> None:
         assert z["q"].shape[1] == 7 + 6
         assert np.linalg.norm(z["ee_position"] - z["ee_reference"], axis=1).max() < 1e-3
     assert (out / "pnmpc" / "tracking.png").stat().st_size > 10_000
+
+
+def robots_table() -> str:
+    """docs/robots.md's table, rendered from the committed `pnmpc compare` outputs beside it."""
+    import json
+
+    docs = Path(__file__).resolve().parents[1] / "docs" / "robots"
+    lines = []
+    for robot, name in (
+        ("two Pandas", "panda2_comparison.json"),
+        ("the paper's robot", "paper_spline_comparison.json"),
+    ):
+        metrics = json.loads((docs / name).read_text())["metrics"]
+        for key, label in (("pnmpc", "PNMPC"), ("passivity", "F_s alone")):
+            m = metrics[key]
+            binds = m["passivity_binding_samples"] if key == "pnmpc" else "-"
+            lines.append(
+                f"| {robot} | {label} | {1e3 * m['rms_position_error_m']:.2e} | {1e3 * m['max_position_error_m']:.2e} "
+                f"| {binds} | {m['peak_joint_rate_rad_s']:.2f} | {m['peak_joint_torque_nm']:.2g} "
+                f"| {m['peak_base_force_n']:.2g} / {m['peak_base_torque_nm']:.2g} |"
+            )
+    return "\n".join(lines) + "\n"
+
+
+def test_robots_md_table_is_the_committed_comparisons_rendered() -> None:
+    text = (Path(__file__).resolve().parents[1] / "docs" / "robots.md").read_text()
+    assert robots_table() in text, "docs/robots.md: rerun the two pnmpc compare commands and robots_table()"
