@@ -490,6 +490,79 @@ def test_a_start_script_watches_the_nodes_another_one_started(procs: Procs) -> N
     )
 
 
+# ---- command authority --------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def clean_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A clean lockstep run of 1 s (--out), to compare the intruded ones with."""
+    import subprocess
+
+    out = tmp_path_factory.mktemp("clean") / "out"
+    cmd = [PNMPC, "start", "--domain-id", str(my_domain(9)), "--localhost-only", "--duration", "1", "--quiet"]
+    r = subprocess.run([*cmd, "--force", "--out", str(out)], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+def _last_status(bag: Path, node: str) -> dict[str, str]:
+    """The values of ``node``'s last /pnmpc/node_status in the bag (rosbags reads it, rclpy decodes)."""
+    from rclpy.serialization import deserialize_message
+    from rosbags.rosbag2 import Reader
+
+    from pnmpc_ros.bag.types import message_class
+
+    last: dict[str, str] = {}
+    with Reader(bag) as reader:
+        conns = [c for c in reader.connections if c.topic == topo.NODE_STATUS.name]
+        for conn, _t, raw in reader.messages(connections=conns):
+            st = deserialize_message(bytes(raw), message_class(conn.msgtype)).status[0]
+            if st.name == node:
+                last = {kv.key: kv.value for kv in st.values}
+    return last
+
+
+@pytest.mark.dds
+@pytest.mark.parametrize("name", ["intruder", topo.CONTROLLER])
+def test_an_intruders_valid_commands_are_refused_counted_under_its_name_and_change_nothing(
+    procs: Procs, tmp_path, clean_run: Path, name: str
+) -> None:
+    """Another process answers every sample before the controller can, with a well-formed
+    command at every actuator's limit, for the whole run. The plant and the process model refuse
+    every one (not signed with the run's key), under the intruder's name where it has one of its
+    own; one that takes the controller's name is refused all the same."""
+    domain_id = my_domain(9)
+    intruder = procs.start([sys.executable, BAD_PUB, "intrude", "--name", name], env=ros_env(domain_id))
+    intruder.wait_line("bad_pub up", 60)
+    out, bag = tmp_path / "out", tmp_path / "bag"
+    suite = _start(procs, domain_id, "--duration", "1", "--quiet", "--force", "--out", str(out), "--record", str(bag))
+    assert suite.wait(timeout=300) == 0, suite.stderr
+    assert intruder.interrupt(timeout=30) == 0, intruder.stderr
+    sent = json.loads(intruder.stdout.splitlines()[-1])["commands_sent"]
+    assert sent >= 400, sent  # it answered (nearly) every sample of the run
+    with np.load(clean_run / "trajectory.npz") as a, np.load(out / "trajectory.npz") as b:
+        # Compared where both recordings hold the sample: the start script's own recording may
+        # miss a few on a loaded machine (it says how many are incomplete); the plant misses none.
+        common, ia, ib = np.intersect1d(np.round(a["t"] * 1e9), np.round(b["t"] * 1e9), return_indices=True)
+        assert len(common) >= 400, len(common)
+        err = float(np.max(np.abs(a["ee_position"][ia] - b["ee_position"][ib])))
+        assert np.array_equal(a["tau"][ia], b["tau"][ib])  # every applied torque the controller's
+    assert err <= 1e-9, err
+    reason = "unauthorised" if name == topo.CONTROLLER else f"unauthorised ({name})"
+    refused = {
+        n: int(_last_status(bag, n).get(f"rejected {topo.COMMAND.name} {reason}", 0))
+        for n in (topo.PLANT, topo.PROCESS)
+    }
+    # Counted in each node's last status in the bag (4 Hz), which may come before the last refusals.
+    assert min(refused.values()) >= 0.8 * sent, (refused, sent)
+    _report(
+        f"intruder {name!r}: {sent} valid max-torque commands over a 1 s lockstep run; refused "
+        f"(plant {refused[topo.PLANT]}, process model {refused[topo.PROCESS]}, as {reason!r}); "
+        f"trajectory equal to a clean run's over {len(common)} samples (max ee difference {err:.1e} m, torques "
+        "identical)"
+    )
+
+
 # ---- process hygiene -----------------------------------------------------------------------------
 
 

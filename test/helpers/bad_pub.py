@@ -10,6 +10,10 @@ python bad_pub.py answer-samples [--every K] [--seconds S]
     For every K-th new /joint_states stamp (1 by default): a malformed command (an unknown
     actuator, a NaN effort) and a /diagnostics with an empty status list, both with that stamp,
     beside the sample's real ones. Until Ctrl-C (SIGINT) or S wall seconds.
+python bad_pub.py intrude [--name NODE] [--seconds S]
+    An intruder, as node NODE ("intruder" by default; it may take the controller's name): for
+    every new /joint_states stamp, a well-formed command with that stamp, every actuator at its
+    limit (config/robot.yaml), sent at once, racing the controller. Until Ctrl-C or S seconds.
 
 Prints "bad_pub up" once its publishers are matched (clock-diag) or subscribed (answer-samples);
 at the end, one JSON line: what it sent, and the newest /plant/diagnostics values it saw.
@@ -115,9 +119,34 @@ def answer_samples(node: Node, every: int, seconds: float, stop: list[int]) -> d
     return {"samples_seen": len(seen), "answered_samples": answered[0], "plant_diagnostics": plant}
 
 
+def intrude(node: Node, seconds: float, stop: list[int]) -> dict[str, object]:
+    from pathlib import Path
+
+    from pnmpc_core.model import RobotModel
+    from pnmpc_ros.wiring.messages import command_msg
+
+    model = RobotModel.from_yaml(Path(__file__).parents[2] / "config" / "robot.yaml")
+    cmd = node.create_publisher(JointState, topo.COMMAND.name, topo.COMMAND.qos)
+    seen: set[int] = set()
+
+    def on_sample(msg: JointState) -> None:
+        ns = from_stamp(msg.header.stamp)
+        if ns not in seen:
+            seen.add(ns)
+            cmd.publish(command_msg(model.layout, ns, model.torque_limits))
+
+    node.create_subscription(JointState, topo.JOINT_STATES.name, on_sample, topo.JOINT_STATES.qos)
+    print("bad_pub up", flush=True)
+    t0 = time.monotonic()
+    while not stop and time.monotonic() - t0 < seconds:
+        rclpy.spin_once(node, timeout_sec=0.05)
+    return {"commands_sent": len(seen)}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("mode", choices=("clock-diag", "answer-samples"))
+    ap.add_argument("mode", choices=("clock-diag", "answer-samples", "intrude"))
+    ap.add_argument("--name", default="intruder")
     ap.add_argument("--rounds", type=int, default=20)
     ap.add_argument("--every", type=int, default=1)
     ap.add_argument("--seconds", type=float, default=120.0)
@@ -125,9 +154,11 @@ def main() -> None:
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     stop: list[int] = []
     signal.signal(signal.SIGINT, lambda *_: stop.append(1))
-    node = Node("test_bad_pub")
+    node = Node(args.name if args.mode == "intrude" else "test_bad_pub")
     if args.mode == "clock-diag":
         result: dict[str, object] = dict(clock_diag(node, args.rounds, stop))
+    elif args.mode == "intrude":
+        result = intrude(node, args.seconds, stop)
     else:
         result = answer_samples(node, args.every, args.seconds, stop)
     print(json.dumps(result), flush=True)

@@ -41,6 +41,7 @@ from ..bag.types import message_class
 from ..sched import set_fifo_priority
 from ..wiring import messages as m
 from ..wiring import topology as topo
+from ..wiring.authority import CommandAuthority, Unauthorised, other_publishers
 from .parameters import COMMON, SCHEMAS, Param, ParameterError
 
 TICK_S = 0.05  # a step also runs this often (wall clock) when nothing arrives
@@ -141,6 +142,20 @@ class SampleLogic:
         self._seen_puts = 0
         self._outputs: list[tuple[Publisher, Any]] = []
         self.rejections = Rejections()
+        #: Signs or checks /pnmpc/command (open unless the node was given a key).
+        self.authority = CommandAuthority()
+        #: Who publishes /pnmpc/command besides the controller, as the graph says (for refusals).
+        self.other_command_publishers: Callable[[], str] = str
+
+    def unauthorised(self, msg: Any) -> tuple[str, str] | None:
+        """(reason, detail) when a command is not the controller's, else None. The reason names the
+        other publishers that the graph shows, so that refusals are counted under their names."""
+        why = self.authority.verify(msg)
+        if not why:
+            return None
+        others = self.other_command_publishers()
+        reason = f"unauthorised ({others})" if others else "unauthorised"
+        return reason, f"{why}; other publishers of {topo.COMMAND.name}: {others or 'none seen'}"
 
     def handlers(self) -> list[tuple[topo.Topic, Callable[[Any], None]]]:
         """The topics this logic takes, each with the function that takes a message of it."""
@@ -153,6 +168,8 @@ class SampleLogic:
         def handler(msg: Any) -> None:
             try:
                 take(msg)
+            except Unauthorised as exc:
+                self.rejections.refuse(topic.name, exc.reason, str(exc))
             except m.MessageError as exc:
                 self.rejections.refuse(topic.name, "malformed", str(exc))
             except Exception as exc:  # the boundary: nothing a message holds may end the node
@@ -335,6 +352,8 @@ class SuiteNode(Node):
         self.Ts_ns = m.stamp_ns(self.Ts)
         self._counted: dict[str, CountingPublisher] = {}
         self._p_status = self.create_publisher(DiagnosticArray, topo.NODE_STATUS.name, topo.NODE_STATUS.qos)
+        self.authority = CommandAuthority.from_env()  # the start script's key, if it gave one
+        self._publishers_seen: tuple[float, str] = (-math.inf, "")
         self.create_timer(topo.NODE_STATUS_PERIOD_S, self.publish_status, clock=self.wall)
 
     def pub(self, topic: topo.Topic) -> CountingPublisher:
@@ -347,11 +366,24 @@ class SuiteNode(Node):
         """Subscribe the logic's handlers, each to its topic with the topology's QoS."""
         self.logic = logic
         logic.rejections.log = self.get_logger()
+        logic.authority = self.authority
+        logic.other_command_publishers = self._other_command_publishers
         logic.max_ahead_ns = self.params["max_ahead_samples"] * self.Ts_ns
         self._subscriptions: list[Subscription] = [
             self.create_subscription(message_class(t.type), t.name, handler, t.qos_for(self.mode))
             for t, handler in logic.handlers()
         ]
+
+    def _other_command_publishers(self) -> str:
+        """:func:`~pnmpc_ros.wiring.authority.other_publishers` from the graph, asked again at most
+        once a second (a flood of refusals must not become a flood of graph queries)."""
+        at, names = self._publishers_seen
+        now = time.monotonic()
+        if now - at >= 1.0:
+            infos = self.get_publishers_info_by_topic(topo.COMMAND.name)
+            names = other_publishers([i.node_name for i in infos])
+            self._publishers_seen = (now, names)
+        return names
 
     def start_stepping(self) -> None:
         """Besides after every arrival, run the logic's step at least every TICK_S."""

@@ -183,6 +183,10 @@ class PlantLogic(SampleLogic):
             msg = self._pending.popleft()
             self.counts["received"] += 1
             ns = m.from_stamp(msg.header.stamp)
+            refused = self.unauthorised(msg)
+            if refused is not None:
+                self._refuse(*refused)
+                continue
             try:
                 tau = m.parse_command(self.layout, msg)
             except m.MessageError as exc:

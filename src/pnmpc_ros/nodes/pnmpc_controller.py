@@ -200,7 +200,7 @@ class ControllerLogic(StateLogic):
             self._send_safe(ns, q, v, unsafe)
             return
         # The command first, on its own: the plant is waiting for it, nobody is for the diagnostics.
-        cmd = m.command_msg(self.layout, ns, out.tau)
+        cmd = self.authority.sign(m.command_msg(self.layout, ns, out.tau))
         self.p_cmd.publish(cmd)
         dg = out.diagnostics
         self.fallbacks += bool(dg.fallback)
@@ -243,7 +243,7 @@ class ControllerLogic(StateLogic):
         except Exception:  # q itself is the trouble: no damping, but no push either
             M = np.full((model.layout.n_v, model.layout.n_v), np.nan)
         tau = safe_damping_torque(M, v, model.torque_limits)
-        cmd = m.command_msg(self.layout, ns, tau)
+        cmd = self.authority.sign(m.command_msg(self.layout, ns, tau))
         self.p_cmd.publish(cmd)
         self.safe_commands += 1
         self.last_safe_reason = reason

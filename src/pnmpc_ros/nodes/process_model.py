@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from collections.abc import Callable
-from functools import partial
 from typing import Any
 
 import numpy as np
@@ -20,6 +19,7 @@ from pnmpc_core.process_model import ProcessModel, bias
 
 from ..wiring import messages as m
 from ..wiring import topology as topo
+from ..wiring.authority import Unauthorised
 from .base import HISTORY, PublisherFactory, StampedStore, StateLogic, SuiteNode
 
 
@@ -38,8 +38,15 @@ class ProcessModelLogic(StateLogic):
         self.tau = np.zeros(self.layout.n_v)  # the last valid command
 
     def handlers(self) -> list[tuple[topo.Topic, Callable[[Any], None]]]:
-        take = self.stored(topo.COMMAND, self.cmd, partial(m.parse_command, self.layout))
+        take = self.stored(topo.COMMAND, self.cmd, self._parse_command)
         return [*super().handlers(), (topo.COMMAND, take)]
+
+    def _parse_command(self, msg: JointState) -> np.ndarray:
+        """tau from a command the controller signed; Unauthorised for any other."""
+        refused = self.unauthorised(msg)
+        if refused is not None:
+            raise Unauthorised(*refused)
+        return m.parse_command(self.layout, msg)
 
     def step(self) -> None:
         self._predict()

@@ -33,6 +33,7 @@ from ..bag.types import message_class
 from ..errors import SuiteError
 from ..wiring import messages as m
 from ..wiring import topology as topo
+from ..wiring.authority import CommandAuthority
 from ..wiring.run_arrays import run_arrays, run_topics
 
 #: A node is hung (or, on another host, lost) when its status has been silent this long beyond
@@ -487,7 +488,8 @@ class Monitor(Node):
             key: [msg for b in list(blobs) if (msg := _decode(b, self.types[key])) is not None]
             for key, blobs in self.raw.items()
         }
-        return run_arrays(self.model, decoded, self.arm)
+        # The start script's key (main put it in the environment): the commands the plant applied.
+        return run_arrays(self.model, decoded, self.arm, CommandAuthority.from_env())
 
     def write(self, out: Path, controller: str) -> dict:
         from plant_sim.scenario.outputs import write_run

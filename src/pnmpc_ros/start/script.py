@@ -22,7 +22,7 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING
@@ -166,6 +166,30 @@ def params_file_values(path: Path, node: str) -> dict[str, object]:
         if isinstance(body, dict):
             values.update(flat(body.get("ros__parameters")))
     return values
+
+
+def command_key(nodes: list[str], env: Mapping[str, str]) -> tuple[str, str]:
+    """The key that the controller signs its commands with and the plant and the process model
+    check (:mod:`pnmpc_ros.wiring.authority`), and a warning ('' if none). :data:`KEY_VAR` when set
+    (validated: SuiteError); else a new one when this script runs all three; else none, since
+    the other host's nodes could not know it."""
+    from ..wiring.authority import KEY_VAR, CommandAuthority, new_key
+
+    given = env.get(KEY_VAR, "").strip()
+    if given:
+        CommandAuthority.from_env(env)
+        return given, ""
+    chain = {topo.CONTROLLER, topo.PLANT, topo.PROCESS}
+    here = chain & set(nodes)
+    if here == chain:
+        return new_key(), ""
+    if here:
+        return "", (
+            f"commands are not authenticated: {KEY_VAR} is not set, and the nodes that sign and check them "
+            f"({', '.join(sorted(chain))}) run on more than one host; set it alike on each, e.g. "
+            f"export {KEY_VAR}=$(python3 -c 'import secrets; print(secrets.token_hex(32))')"
+        )
+    return "", ""
 
 
 class Suite:
@@ -413,6 +437,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     except SuiteError as exc:  # ParameterError, naming the file, the node and the parameter
         print(f"pnmpc start: error: {exc}", file=sys.stderr)
         return 2
+    from ..wiring.authority import KEY_VAR
+
+    try:
+        key, warning = command_key(args.nodes, os.environ)
+    except SuiteError as exc:
+        print(f"pnmpc start: error: {exc}", file=sys.stderr)
+        return 2
+    os.environ[KEY_VAR] = key  # for the nodes this script starts (the Suite copies the environment)
+    if warning:
+        print(f"pnmpc start: warning: {warning}", file=sys.stderr)
     out = None
     run_model = None  # the robot the recorded run (--out) is read with
     arm = "left"

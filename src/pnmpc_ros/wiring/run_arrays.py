@@ -12,6 +12,7 @@ from pnmpc_core.model import RobotModel, task_kinematics
 
 from . import messages as m
 from . import topology as topo
+from .authority import CommandAuthority
 
 DIAG_FLOATS = ("V", "supply_rate", "passivity_margin", "passivity_scale")
 
@@ -69,12 +70,23 @@ def _diag_values(msg: Any) -> dict[str, str]:
     return d
 
 
-def run_arrays(model: RobotModel, msgs: dict[str, list[Any]], arm: str) -> tuple[dict[str, np.ndarray], int]:
+def run_arrays(
+    model: RobotModel, msgs: dict[str, list[Any]], arm: str, authority: CommandAuthority | None = None
+) -> tuple[dict[str, np.ndarray], int]:
     """Arrays per sample (every sample whose messages are all there and usable, matched by
     stamp; a repeated sample counts once, and of several messages for one stamp the first usable
     one is taken), and how many samples were incomplete (a /joint_states stamp left out because
-    a message is missing or none of its messages could be used)."""
+    a message is missing or none of its messages could be used). With the run's ``authority``, a
+    command the controller did not sign is not usable: the one the plant applied is taken."""
     lay = model.layout
+    authority = authority if authority is not None else CommandAuthority()
+
+    def command(msg: Any) -> np.ndarray:
+        why = authority.verify(msg)
+        if why:
+            raise m.MessageError(why)
+        return m.parse_command(lay, msg)
+
     rec = {key: _by_stamp(seq) for key, seq in msgs.items()}
     stamps = sorted(rec.get("js", {}))
     # The reference comes as windows; each point is stamped by its window (overlapping windows
@@ -102,7 +114,7 @@ def run_arrays(model: RobotModel, msgs: dict[str, list[Any]], arm: str) -> tuple
             [(js, od) for js in rec["js"][ns] for od in rec["odom"][ns]],
             lambda pair: m.state_from_msgs(lay, pair[0], pair[1]),
         )
-        got["tau"] = _first(rec["cmd"][ns], lambda msg: m.parse_command(lay, msg))
+        got["tau"] = _first(rec["cmd"][ns], command)
         got["diag"] = _first(rec["diag"][ns], _diag_values)
         p, f = rec["ee"][ns][0].pose.position, rec["contact"][ns][0].wrench.force
         got["ee"], got["force"] = [p.x, p.y, p.z], [f.x, f.y, f.z]

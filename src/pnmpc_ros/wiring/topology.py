@@ -70,7 +70,8 @@ COMMAND = Topic(
     CONTROLLER,
     SAMPLE,
     RELIABLE,
-    "actuator command: effort of base_force_x..base_torque_z (base frame) and of every joint",
+    "actuator command: effort of base_force_x..base_torque_z (base frame) and of every joint; signed by the "
+    "controller (`header.frame_id` `base_link#mac=` and an HMAC-SHA256 code), and taken only so signed",
     subscribers=(PLANT, PROCESS),
 )
 JOINT_STATES = Topic(

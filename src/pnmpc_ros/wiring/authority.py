@@ -1,0 +1,117 @@
+"""Command authority: only the controller's commands move the robot.
+
+The issue asked for the publisher's GID, checked against the graph. rclpy 7.1.6 does not pass the
+GID up to a subscription (ros2/rclpy#1465; added in rolling by #1466), so no subscriber here can
+tell which publisher sent a message. What flight software does instead is authenticate the
+command itself (CCSDS SDLS, for one): the controller puts a message authentication code
+(HMAC-SHA256 over the stamp, the actuator names and the efforts, keyed by a secret the start
+script hands to its nodes) into each command's ``header.frame_id`` after the frame (``base_link``
+then :data:`TAG_SEP` then the code); the plant and the process model refuse a command whose code
+is missing or wrong. That holds against any other process on the domain, including one that takes
+the controller's node name, which a GID check would not; it does not hold against a process that
+can read the nodes' environment (the same user or root on their host).
+
+The key is 32 random bytes per run, or :data:`KEY_VAR` (hex) when set, which is how the start
+scripts of a suite split over two hosts (``--nodes``) share it. Nodes started without a key
+(by hand, or a split suite without :data:`KEY_VAR`) neither sign nor check: commands are then open,
+as ROS topics are.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import hmac
+import os
+import secrets
+import struct
+from collections.abc import Mapping
+
+import numpy as np
+from sensor_msgs.msg import JointState
+
+from ..errors import SuiteError
+from . import topology as topo
+from .messages import MessageError
+
+#: The environment variable that holds the key, as hex.
+KEY_VAR = "PNMPC_COMMAND_KEY"
+#: A key shorter than this is refused: it could be guessed.
+MIN_KEY_BYTES = 16
+#: Between the frame and the code in a signed command's ``header.frame_id``.
+TAG_SEP = "#mac="
+#: The code's length in hex digits (HMAC-SHA256 truncated to 128 bits, as RFC 4868 allows).
+TAG_HEX = 32
+
+
+class Unauthorised(MessageError):
+    """A command that is not the controller's: refused under ``reason``, not as malformed."""
+
+    def __init__(self, reason: str, detail: str) -> None:
+        super().__init__(detail)
+        self.reason = reason
+
+
+def new_key() -> str:
+    """A fresh key, as hex (for :data:`KEY_VAR`)."""
+    return secrets.token_hex(32)
+
+
+class CommandAuthority:
+    """Signs commands (the controller) and checks them (the plant, the process model). Without a
+    key it is open: nothing is signed and everything passes."""
+
+    def __init__(self, key: bytes | None = None) -> None:
+        if key is not None and len(key) < MIN_KEY_BYTES:
+            raise SuiteError(f"{KEY_VAR}: a key of {len(key)} bytes; at least {MIN_KEY_BYTES} are needed")
+        self._key = key
+
+    @classmethod
+    def from_env(cls, env: Mapping[str, str] = os.environ) -> CommandAuthority:
+        """The key of :data:`KEY_VAR`, or an open authority when it is unset or empty."""
+        text = env.get(KEY_VAR, "").strip()
+        if not text:
+            return cls(None)
+        try:
+            key = bytes.fromhex(text)
+        except ValueError:
+            raise SuiteError(f"{KEY_VAR}: not a hexadecimal key ({len(text)} characters)") from None
+        return cls(key)
+
+    @property
+    def enabled(self) -> bool:
+        return self._key is not None
+
+    def _code(self, msg: JointState) -> str:
+        if self._key is None:
+            raise SuiteError("an open CommandAuthority has no code to compute")
+        mac = hmac.new(self._key, digestmod=hashlib.sha256)
+        mac.update(struct.pack("<iI", msg.header.stamp.sec, msg.header.stamp.nanosec))
+        mac.update("\0".join(msg.name).encode())
+        mac.update(b"\1")
+        mac.update(np.asarray(msg.effort, dtype="<f8").tobytes())
+        return mac.hexdigest()[:TAG_HEX]
+
+    def sign(self, msg: JointState) -> JointState:
+        """``msg`` with its code after the frame (unchanged when open)."""
+        if self._key is not None:
+            frame = msg.header.frame_id.split(TAG_SEP, 1)[0]
+            msg.header.frame_id = f"{frame}{TAG_SEP}{self._code(msg)}"
+        return msg
+
+    def verify(self, msg: JointState) -> str:
+        """Why ``msg`` is not the controller's ('' when it is, or when open)."""
+        if self._key is None:
+            return ""
+        _, sep, code = msg.header.frame_id.partition(TAG_SEP)
+        if not sep:
+            return "not signed"
+        if len(code) != TAG_HEX or not hmac.compare_digest(code, self._code(msg)):
+            return "signed with another key, or altered"
+        return ""
+
+
+def other_publishers(publishers: list[str]) -> str:
+    """Who else publishes commands, for a refusal's log line: the node names on the topic that
+    are not the controller's ('' if none is seen)."""
+    others = sorted({n for n in publishers if n != topo.CONTROLLER})
+    return ", ".join(others)
