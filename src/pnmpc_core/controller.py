@@ -37,11 +37,13 @@ from pathlib import Path
 from typing import Literal, TypeGuard
 
 import numpy as np
+from scipy.linalg import lapack
 
 from .errors import PnmpcError
 from .model import RobotModel, task_error
 from .process_model import bias
-from .qp import INF, QpResult, SolverSettings, make_solver
+from .condensing import CondensedQp
+from .qp import QpResult, SolverSettings, make_solver
 from .reference import Reference, ReferenceSettings
 from .settings import SettingsValueError, check_range, load_settings
 from .task_space import TaskDynamics, task_dynamics
@@ -255,16 +257,20 @@ class PnmpcController:
         self._Ac[:n, n:] = np.eye(n)
         self._Bc = np.zeros((2 * n, n))
         self._I2n = np.eye(2 * n)
-        self._Kfb = np.concatenate([self.R, self.K_d], axis=1)
-        self._E = np.zeros((len(self.limit_nodes), n, self.nu))
-        for r, j in enumerate(self.limit_nodes):
-            b = self.node_block[j]
-            self._E[r, :, b * n : (b + 1) * n] = np.eye(n)
+        self._cqp = CondensedQp(
+            n,
+            lay.n_v,
+            self.Ts,
+            self.blocks,
+            self.limit_nodes,
+            self.n_cut_rows,
+            self.T_blk,
+            model.torque_limits,
+            self.uses_terminal,
+        )
+        self._cqp.set_gains(self.R, self.K_d)
         self._W_blocks = np.zeros((self.nu, self.nu))
         self.set_weights(settings.weights)
-        self._T_full = np.kron(np.eye(len(self.blocks)), self.T_blk)
-        self._xf = np.empty((self.Np + 1, 2 * n))
-        self._S = np.zeros((self.Np + 1, 2 * n, self.nu))
         self._qp = None
         if self.variant != "passivity":
             H_mask = np.ones((self.nu, self.nu), dtype=bool)
@@ -299,7 +305,8 @@ class PnmpcController:
         V's metric R changes with omega, so V jumps at a change while the state does not.
         """
         self.R, self.K_d = self.gain_matrices(gains)
-        self._Kfb = np.concatenate([self.R, self.K_d], axis=1)
+        self._cqp.set_gains(self.R, self.K_d)
+        self.set_weights(self.settings.weights)  # K_e = position R moves with R
         self.settings = dataclasses.replace(self.settings, gains=gains)
 
     def set_weights(self, weights: WeightSettings) -> None:
@@ -309,6 +316,7 @@ class PnmpcController:
         for b, count in enumerate(self.blocks):
             sl = slice(b * self.n, (b + 1) * self.n)
             self._W_blocks[sl, sl] = self.Ts * count * Wm
+        self._cqp.set_weights(weights.position * self.R, weights.velocity * self.Lambda0, self._W_blocks)
 
     # ---- pieces, public for tests and benchmarks ---------------------------------------------
 
@@ -325,56 +333,16 @@ class PnmpcController:
         Bd = Ts * Bc + (0.5 * Ts * Ts) * (Ac @ Bc)
         return Ad, Bd
 
-    def condense(self, Ad: np.ndarray, Bd: np.ndarray, x0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """xf (Np+1, 2n) and S (Np+1, 2n, nu): x_j = xf_j + S_j U (xf: the free response).
-
-        Both live in preallocated buffers (valid until the next call); S's zero pattern (block b
-        cannot act before its first node) never changes, so only the causal part is written.
-        """
-        n, Np = self.n, self.Np
-        xf, S = self._xf, self._S
-        xf[0] = x0
-        for j in range(Np):
-            np.matmul(Ad, xf[j], out=xf[j + 1])
-            b = self.node_block[j]
-            nb = (b + 1) * n  # only blocks 0..b can have acted yet
-            np.matmul(Ad, S[j, :, :nb], out=S[j + 1, :, :nb])
-            S[j + 1, :, b * n : nb] += Bd
-        return xf, S
-
     def build_qp(
         self, td: TaskDynamics, x0: np.ndarray, F_ff: np.ndarray, tau0: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, np.ndarray]]:
-        """The QP in the physical variables U = [du_block0, du_block1, ...]: (H, g, A, l, u, parts)."""
-        n, Np, nu = self.n, self.Np, self.nu
-        w = self.settings.weights
-        Ad, Bd = self.prediction_matrices(td)
-        xf, S = self.condense(Ad, Bd, x0)
-        Sf = S[1:]  # nodes 1..Np
-        Ke, Kv = w.position * self.R, w.velocity * self.Lambda0
-        KS = np.concatenate([Ke @ Sf[:, :n], Kv @ Sf[:, n:]], axis=1)
-        H = self.Ts * (Sf.reshape(-1, nu).T @ KS.reshape(-1, nu))
-        g = self.Ts * (KS.reshape(-1, nu).T @ xf[1:].ravel())
-        H += self._W_blocks
-        if self.uses_terminal:
-            SN, xN = S[Np], xf[Np]
-            PS = np.concatenate([self.R @ SN[:n], td.Lambda @ SN[n:]], axis=0)
-            H += SN.T @ PS
-            g += PS.T @ xN
-        H = 0.5 * (H + H.T)
-        # Actuator limits at nodes 0..Np-1: tau_j = J^T (F_ff_j - [R K_d] x_j + du_b(j)) + N^T tau0.
-        nodes = self.limit_nodes
-        JT = td.J.T
-        D = JT @ (self._E - self._Kfb @ S[nodes])  # (nodes, n_v, nu)
-        c = (F_ff[nodes] - xf[nodes] @ self._Kfb.T) @ td.J + td.N.T @ tau0  # (nodes, n_v)
-        lim = self.model.torque_limits
-        A = np.zeros((self.n_cut_rows + self.n_limit_rows, nu))
-        A[self.n_cut_rows :] = D.reshape(self.n_limit_rows, nu)
-        lo = np.full(A.shape[0], -INF)
-        hi = np.full(A.shape[0], INF)
-        lo[self.n_cut_rows :] = (-lim - c).ravel()
-        hi[self.n_cut_rows :] = (lim - c).ravel()
-        return H, g, A, lo, hi, {"xf": xf, "S": S}
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]:
+        """The QP in the scaled variables s (U = T_full s), before the passivity rows are set:
+        (Hs, gs, As, lo, hi, scale), the objective multiplied by ``scale`` = 1 / max|Hs|
+        (pnmpc_core.condensing; test_condensing checks it against the stacked matrices)."""
+        Lambda_chol, info = lapack.dpotrf(td.Lambda, lower=1, clean=1)
+        if info != 0:
+            raise PnmpcError(f"Lambda is not positive definite (Cholesky: LAPACK info {info})")
+        return self._cqp.build(td.Lambda_inv, td.Gamma, Lambda_chol, td.J, td.N.T @ tau0, x0, F_ff)
 
     # ---- the sample -------------------------------------------------------------------------
 
@@ -384,7 +352,7 @@ class PnmpcController:
         if d is None or not b.enabled:
             return
         d = np.asarray(d, dtype=float)
-        if d.shape != (2 * self.n,) or not np.all(np.isfinite(d)):
+        if d.shape != (2 * self.n,) or not np.isfinite(d).all():
             raise PnmpcError(f"bias d must be {2 * self.n} finite values, got shape {d.shape}")
         sample = d[self.n :] / self.Ts
         alpha = self.Ts / (b.filter_time_constant_s + self.Ts)
@@ -405,7 +373,7 @@ class PnmpcController:
             if d is not None:
                 raise PnmpcError("give the bias d or the model output y_m, not both")
             y_m = np.asarray(y_m, dtype=float)
-            if y_m.shape != (2 * n,) or not np.all(np.isfinite(y_m)):
+            if y_m.shape != (2 * n,) or not np.isfinite(y_m).all():
                 raise PnmpcError(f"model output y_m must be {2 * n} finite values, got shape {y_m.shape}")
             d = bias(self.model, np.concatenate([td.mu, td.mudot]), y_m)
         self.update_bias(d)
@@ -436,8 +404,8 @@ class PnmpcController:
         F_cmd = F_s + du0
         tau = td.J.T @ F_cmd + td.N.T @ tau0
         lim = self.model.torque_limits
-        tau_applied = np.clip(tau, -lim, lim)
-        diag.saturated = bool(np.any(np.abs(tau) > lim * (1.0 + 1e-6)))  # beyond the solver's tolerance
+        tau_applied = np.minimum(np.maximum(tau, -lim), lim)  # np.clip, without its wrapper's cost
+        diag.saturated = bool((np.abs(tau) > lim * (1.0 + 1e-6)).any())  # beyond the solver's tolerance
         F_applied = td.Jbar.T @ tau_applied  # Jbar^T N^T = 0: the task force that reaches the task
         w_vec = F_applied - F_s + (-self.K_d @ edot)  # w = du - K_d z, du = F - F_s
         p = self.settings.passivity
@@ -461,22 +429,16 @@ class PnmpcController:
             raise PnmpcError(f"variant {self.settings.variant}: solves no QP")
         n = self.n
         p = self.settings.passivity
-        H, g, A, lo, hi, _ = self.build_qp(td, x0, F_ff, tau0)
-        # Scale: U = T s with T = blockdiag(Lambda0^1/2), objective by 1/max|H|.
-        T, Tf = self.T_blk, self._T_full
-        Hs = Tf @ H @ Tf
-        gs = Tf @ g
-        As = A @ Tf
-        scale = 1.0 / max(np.abs(Hs).max(), 1e-300)
-        Hs *= scale
-        gs *= scale
+        # Scaled: U = T s with T = blockdiag(Lambda0^1/2), objective by 1/max|H|.
+        Hs, gs, As, lo, hi, _ = self.build_qp(td, x0, F_ff, tau0)
+        T = self.T_blk
         zz = float(z @ z)
         KDz = self.K_d @ z
         impose = self.imposes_passivity and zz > 1e-24
         if impose and p.nu_p == 0.0:
             # z^T du_0 <= z^T K_d z - rho z^T z  (w = du_0 - K_d z)
             row = z @ T
-            norm = float(np.linalg.norm(row))  # unit row: solver tolerances then mean the same at any |z|
+            norm = math.sqrt(float(row @ row))  # unit row: solver tolerances then mean the same at any |z|
             As[0, :n] = row / norm
             hi[0] = (float(z @ KDz) - p.rho * zz) / norm
         deadline = self.settings.deadline_s
@@ -490,7 +452,7 @@ class PnmpcController:
                 gval = p.nu_p * float(w_at @ w_at) + float(z @ w_at) + p.rho * zz
                 # gval + grad^T (w - w_at) <= 0 with w = du_0 - K_d z
                 row = grad @ T
-                norm = float(np.linalg.norm(row))
+                norm = math.sqrt(float(row @ row))
                 As[cut, :n] = row / norm
                 hi[cut] = (float(grad @ (w_at + KDz)) - gval) / norm
             remaining = deadline - (time.perf_counter() - t0) if deadline > 0 else 0.0
@@ -513,7 +475,7 @@ class PnmpcController:
         res.solve_time_s = elapsed
         if deadline > 0 and elapsed > deadline:
             return du0, res, f"deadline ({1e3 * elapsed:.2f} ms > {1e3 * deadline:.2f} ms)"
-        if not np.all(np.isfinite(du0)):
+        if not np.isfinite(du0).all():
             return du0, res, "non-finite solution"
         if impose:
             du0, ok = self._enforce_passivity(du0, z, KDz)
