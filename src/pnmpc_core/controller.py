@@ -39,10 +39,10 @@ from typing import Literal, TypeGuard
 import numpy as np
 from scipy.linalg import lapack
 
+from .condensing import CondensedQp
 from .errors import PnmpcError
 from .model import RobotModel, task_error
 from .process_model import bias
-from .condensing import CondensedQp
 from .qp import QpResult, SolverSettings, make_solver
 from .reference import Reference, ReferenceSettings
 from .settings import SettingsValueError, check_range, load_settings
@@ -259,7 +259,6 @@ class PnmpcController:
         self._I2n = np.eye(2 * n)
         self._cqp = CondensedQp(
             n,
-            lay.n_v,
             self.Ts,
             self.blocks,
             self.limit_nodes,
@@ -339,10 +338,12 @@ class PnmpcController:
         """The QP in the scaled variables s (U = T_full s), before the passivity rows are set:
         (Hs, gs, As, lo, hi, scale), the objective multiplied by ``scale`` = 1 / max|Hs|
         (pnmpc_core.condensing; test_condensing checks it against the stacked matrices)."""
-        Lambda_chol, info = lapack.dpotrf(td.Lambda, lower=1, clean=1)
-        if info != 0:
-            raise PnmpcError(f"Lambda is not positive definite (Cholesky: LAPACK info {info})")
-        return self._cqp.build(td.Lambda_inv, td.Gamma, Lambda_chol, td.J, td.N.T @ tau0, x0, F_ff)
+        W = td.Lambda_factor
+        if W is None:
+            W, info = lapack.dpotrf(td.Lambda, lower=1, clean=1)
+            if info != 0:
+                raise PnmpcError(f"Lambda is not positive definite (Cholesky: LAPACK info {info})")
+        return self._cqp.build(td.Lambda_inv, td.Gamma, W, td.J, td.N.T @ tau0, x0, F_ff)
 
     # ---- the sample -------------------------------------------------------------------------
 
