@@ -116,6 +116,7 @@ def main() -> int:
         f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
         f"numpy {np.__version__}"
     )
+    print("load average (1, 5, 15 min): {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
     print(f"recording {args.duration:g} s of the paper scenario ...", flush=True)
     states = record_states(model, base, args.duration)
     mu0 = initial_task_pose(model)
@@ -183,6 +184,7 @@ def main() -> int:
                 f"median {cm:.2f} ms, p99 {cp:.2f} ms, "
                 f"u_0 rel. err. max {max(casadi_err):.1e}; PNMPC step median is {cm / sm:.0f}x faster\n"
             )
+    print("load average at the end (1, 5, 15 min): {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
     return 0
 
 

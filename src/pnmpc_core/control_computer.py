@@ -8,7 +8,7 @@ import numpy as np
 
 from .controller import PnmpcController
 from .model import RobotModel
-from .process_model import ProcessModel, bias
+from .process_model import ProcessModel
 
 
 class ControlComputer:
@@ -22,13 +22,14 @@ class ControlComputer:
         self.last_bias = np.zeros(2 * model.layout.n_task)
 
     def __call__(self, t: float, q: np.ndarray, v: np.ndarray) -> np.ndarray:
-        d = None
+        y_m = None
         if self._prev is not None:
             q_m, v_m = self.process.predict(*self._prev)
             y_m = self.process.output(q_m, v_m)
-            y = self.process.output(q, v)
-            d = bias(self.model, y, y_m)
-            self.last_bias = d
-        out = self.controller.step(t, q, v, d)
+        # The controller forms d = y - y_m from the task state it evaluates anyway (one
+        # kinematics evaluation per sample fewer than forming y here).
+        out = self.controller.step(t, q, v, y_m=y_m)
+        if y_m is not None and self.controller.last_bias_sample is not None:
+            self.last_bias = self.controller.last_bias_sample
         self._prev = (q.copy(), v.copy(), out.tau.copy())
         return out.tau

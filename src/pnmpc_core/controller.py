@@ -281,6 +281,7 @@ class PnmpcController:
             self.A_mask = A_mask
             self._qp = make_solver(H_mask, A_mask, settings.solver)
         self.last: ControlOutput | None = None
+        self.last_bias_sample: np.ndarray | None = None  # the d of the last step (formed or given)
         self.last_qp: tuple[np.ndarray, ...] | None = None
 
     def gain_matrices(self, g: GainSettings) -> tuple[np.ndarray, np.ndarray]:
@@ -377,6 +378,7 @@ class PnmpcController:
             if y_m.shape != (2 * n,) or not np.isfinite(y_m).all():
                 raise PnmpcError(f"model output y_m must be {2 * n} finite values, got shape {y_m.shape}")
             d = bias(self.model, np.concatenate([td.mu, td.mudot]), y_m)
+        self.last_bias_sample = d
         self.update_bias(d)
         times = t + self.Ts * np.arange(self.Np + 1)
         mu_r, mud_r, mudd_r = self.reference.sample(times)
