@@ -127,6 +127,7 @@ def main() -> int:
         "| Clarabel u_0 rel. err. max |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|")
+    cpu_lines: list[str] = []
     for Np in args.horizons:
         s = dataclasses.replace(base, horizon=Np, blocking=even_blocking(Np))
         ctl = PnmpcController(model, s, make_reference(s.reference, model.layout, mu0))
@@ -138,12 +139,14 @@ def main() -> int:
             polish=base.solver.polish,
         )
         osqp = OsqpSolver(np.ones((ctl.nu, ctl.nu), bool), ctl.A_mask, osqp_s)
-        steps, solves, err_osqp, err_cl, osqp_t = [], [], [], [], []
+        steps, solves, err_osqp, err_cl, osqp_t, cpu = [], [], [], [], [], []
         osqp_fail = 0
         casadi = CasadiQp(ctl.nu, ctl.A_mask.shape[0]) if (args.casadi and Np == 10) else None
         casadi_t, casadi_err = [], []
         for k, (t, q, v, d) in enumerate(states):
+            c0 = time.thread_time()
             out = ctl.step(float(t), q, v, d if k else None)
+            cpu.append(time.thread_time() - c0)
             dg = out.diagnostics
             steps.append(dg.step_time_s)
             solves.append(dg.solve_time_s)
@@ -177,6 +180,8 @@ def main() -> int:
             f"| {max(err_cl):.1e} |",
             flush=True,
         )
+        cm_, cp_ = percentiles(cpu)
+        cpu_lines.append(f"Np = {Np}: step CPU time median {cm_:.3f} ms, p99 {cp_:.3f} ms")
         if casadi_t:
             cm, cp = percentiles(casadi_t)
             print(
@@ -184,6 +189,9 @@ def main() -> int:
                 f"median {cm:.2f} ms, p99 {cp:.2f} ms, "
                 f"u_0 rel. err. max {max(casadi_err):.1e}; PNMPC step median is {cm / sm:.0f}x faster\n"
             )
+    # CPU time of the step's thread: on a shared machine, the wall figures above also hold the
+    # time other processes had the core.
+    print("\n".join(cpu_lines))
     print("load average at the end (1, 5, 15 min): {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
     return 0
 

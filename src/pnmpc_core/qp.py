@@ -132,6 +132,7 @@ class DaqpSolver:
             raise PnmpcError("solver.backend: daqp is not installed (pip install daqp)") from None
         self._daqp = daqp
         self._settings = settings
+        self._sense = np.zeros(0, dtype=np.int32)  # no constraint marked (active, soft, ...): kept
 
     def solve(
         self, H: np.ndarray, g: np.ndarray, A: np.ndarray, lo: np.ndarray, hi: np.ndarray, *, time_limit_s: float
@@ -140,12 +141,14 @@ class DaqpSolver:
         # checks its deadline after the solve (a late answer falls back to F_s).
         del time_limit_s
         t0 = time.perf_counter()
-        sense = np.zeros(len(lo), dtype=np.int32)
+        if len(self._sense) != len(lo):
+            self._sense = np.zeros(len(lo), dtype=np.int32)
+        sense = self._sense
         x, _, flag, info = self._daqp.solve(
             np.ascontiguousarray(H), g, np.ascontiguousarray(A), np.minimum(hi, INF), np.maximum(lo, -INF), sense
         )
         dt = time.perf_counter() - t0
-        solved = flag == 1 and np.all(np.isfinite(x))
+        solved = flag == 1 and bool(np.isfinite(x).all())
         return QpResult(
             x=np.array(x) if solved else None,
             status="solved" if flag == 1 else f"daqp exitflag {flag}",
