@@ -741,8 +741,10 @@ def test_a_node_refusing_to_start_ends_the_run_with_its_one_error_and_exit_2(pro
     assert wait_until(lambda: topo.CONTROLLER in _nodes(procs), 60, poll_s=0.01), run.stderr
     broken.replace(ctl_file)  # at once (a rename), so the node reads one file or the other
     assert run.wait(timeout=120) == 2, run.stderr
-    lines = [ln for ln in run.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1, run.stderr  # no traceback, no KeyboardInterrupt, nothing killed
+    # Besides the one error, at most the script's progress note when the start takes over 5 s (a
+    # loaded machine): no traceback, no KeyboardInterrupt, nothing killed.
+    lines = [ln for ln in run.stderr.splitlines() if ln.strip() and not ln.startswith("pnmpc start: waiting for ")]
+    assert len(lines) == 1, run.stderr
     assert lines[0].startswith(f"{topo.CONTROLLER}: refusing to start: {ctl_file}: horizon"), lines
     assert _nodes(procs) == {}
     _report(f"a node refusing to start: exit 2, stderr exactly {lines[0]!r}, no process left")
