@@ -23,10 +23,11 @@ import mujoco
 import numpy as np
 
 from pnmpc_core.description import BASE_LINK, RobotDescription
-from pnmpc_core.settings import check_range, load_settings
+from pnmpc_core.settings import check_each, check_range, load_settings
 from pnmpc_core.urdf import PAYLOAD_LINK, build_urdf
 
 from .errors import PlantError
+from .faults import ActuatorFault, ActuatorFaults, BodyError, check_delay, is_nominal
 
 _CONTACT_BIT = 2  # geoms with this contype/conaffinity bit are the only ones that touch
 
@@ -34,6 +35,8 @@ _CONTACT_BIT = 2  # geoms with this contype/conaffinity bit are the only ones th
 TIMESTEP_MIN_S, TIMESTEP_MAX_S = 1e-6, 0.01
 SCALE_MAX = 100.0
 SEED_MAX = 2**63 - 1
+#: A locked joint's brake: the time constant of its joint equality.
+LOCK_TIMECONST_S = 0.005
 #: Sensor noise: the largest standard deviation of each unit.
 _NOISE_MAX = {"rad": math.pi, "m": 10.0, "rad/s": 100.0, "m/s": 100.0, "N": 1e4}
 _NOISE_UNITS = (("_rad_s", "rad/s"), ("_m_s", "m/s"), ("_rad", "rad"), ("_m", "m"), ("_n", "N"))
@@ -63,10 +66,16 @@ class ContactSettings:
 
 @dataclass(frozen=True)
 class NoiseSettings:
-    """Standard deviations of white Gaussian sensor noise; 0 switches a sensor's noise off.
+    """Standard deviations of white Gaussian sensor noise (0 switches a sensor's noise off), and
+    the sensors' systematic errors.
 
     The seed in 0..2^63-1; standard deviations >= 0 and at most pi rad, 10 m, 100 rad/s or
-    m/s, 1e4 N.
+    m/s, 1e4 N. ``base_attitude_rad`` is the star tracker's noise, ``base_angular_velocity_rad_s``
+    the gyros', ``joint_position_rad`` the encoders', ``joint_velocity_rad_s`` the joint rates'.
+    The gyros also carry a bias, ``gyro_bias_rad_s`` at t = 0 (base axes, each within +-1
+    rad/s), that drifts as a random walk of ``gyro_bias_drift_rad_s_sqrt_s`` rad/s per sqrt(s)
+    (at most 1). The encoders read in steps of ``encoder_resolution_rad`` (in [0, 1] rad; 0
+    reads continuously), quantising the angle after its noise.
     """
 
     seed: int = 0
@@ -79,11 +88,17 @@ class NoiseSettings:
     ee_position_m: float = 0.0
     ee_attitude_rad: float = 0.0
     contact_force_n: float = 0.0
+    gyro_bias_rad_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    gyro_bias_drift_rad_s_sqrt_s: float = 0.0
+    encoder_resolution_rad: float = 0.0
 
     def __post_init__(self) -> None:
         check_range("seed", self.seed, 0, SEED_MAX)
+        check_each("gyro_bias_rad_s", self.gyro_bias_rad_s, 1.0, unit="rad/s")
+        check_range("gyro_bias_drift_rad_s_sqrt_s", self.gyro_bias_drift_rad_s_sqrt_s, 0.0, 1.0, unit="rad/s/sqrt(s)")
+        check_range("encoder_resolution_rad", self.encoder_resolution_rad, 0.0, 1.0, unit="rad")
         for name in self.__dataclass_fields__:
-            if name != "seed":
+            if name not in ("seed", "gyro_bias_rad_s", "gyro_bias_drift_rad_s_sqrt_s", "encoder_resolution_rad"):
                 unit = next(u for suffix, u in _NOISE_UNITS if name.endswith(suffix))
                 check_range(name, getattr(self, name), 0.0, _NOISE_MAX[unit], unit=unit, what="a standard deviation")
 
@@ -93,12 +108,14 @@ class PerturbationSettings:
     """Scale factors that make the plant differ from the nominal model.
 
     ``link_mass`` scales a link's mass and its inertia together (same shape, denser). Every
-    factor in (0, 100].
+    factor in (0, 100]. ``bodies`` sets any body's mass, inertia and centre of mass apart
+    (:class:`plant_sim.faults.BodyError`), on top of the factors above.
     """
 
     payload_mass: float = 1.0
     payload_inertia: float = 1.0
     link_mass: dict[str, float] = field(default_factory=dict)
+    bodies: dict[str, BodyError] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         for name in ("payload_mass", "payload_inertia"):
@@ -109,15 +126,20 @@ class PerturbationSettings:
     @property
     def is_nominal(self) -> bool:
         return (
-            self.payload_mass == 1.0 and self.payload_inertia == 1.0 and all(f == 1.0 for f in self.link_mass.values())
+            self.payload_mass == 1.0
+            and self.payload_inertia == 1.0
+            and all(f == 1.0 for f in self.link_mass.values())
+            and all(is_nominal(b) for b in self.bodies.values())
         )
 
 
 @dataclass(frozen=True)
 class PlantSettings:
-    """``config/plant.yaml``: the simulator's step, integrator, contact, noise, perturbation.
+    """``config/plant.yaml``: the simulator's step, integrator, contact, noise, perturbation,
+    actuator faults and command delay.
 
-    The step in [1e-6, 0.01] s; the nested settings state their own bounds.
+    The step in [1e-6, 0.01] s; the command delay in 0..1000 control samples; the nested
+    settings state their own bounds.
     """
 
     timestep_s: float = 0.0005
@@ -125,9 +147,12 @@ class PlantSettings:
     contact: ContactSettings = field(default_factory=ContactSettings)
     noise: NoiseSettings = field(default_factory=NoiseSettings)
     perturbation: PerturbationSettings = field(default_factory=PerturbationSettings)
+    faults: tuple[ActuatorFault, ...] = ()
+    command_delay_samples: int = 0
 
     def __post_init__(self) -> None:
         check_range("timestep_s", self.timestep_s, TIMESTEP_MIN_S, TIMESTEP_MAX_S, unit="s")
+        check_delay(self.command_delay_samples)
 
 
 def load_plant_settings(path: str | Path) -> PlantSettings:
@@ -204,6 +229,14 @@ def build_spec(description: RobotDescription, settings: PlantSettings, joint_ord
         pl.fullinertia = np.asarray(pl.fullinertia) * pert.payload_inertia
     elif not (pert.payload_mass == 1.0 and pert.payload_inertia == 1.0):
         raise PlantError("perturbation: the description has no payload to perturb")
+    for name, err in pert.bodies.items():
+        body = spec.body(name)
+        if body is None or name == "world" or not body.explicitinertial:
+            massive = [b.name for b in spec.bodies if b.name != "world" and b.explicitinertial]
+            raise PlantError(f"perturbation.bodies: no body with mass named {name!r} (bodies: {', '.join(massive)})")
+        body.mass *= err.mass
+        body.fullinertia = np.asarray(body.fullinertia) * err.inertia
+        body.ipos = np.asarray(body.ipos) + np.asarray(err.com_offset_m)
 
     c = settings.contact
     if c.enabled:
@@ -235,7 +268,20 @@ def build_spec(description: RobotDescription, settings: PlantSettings, joint_ord
             **contact_params,
         )
 
-    limits = description.torque_limits(joint_order)
+    limits = description.torque_limits(joint_order).copy()
+    for i, fault in enumerate(settings.faults):  # a motor that gives more than commanded
+        if fault.kind == "joint_scaled" and fault.scale > 1.0 and fault.target in joint_order:
+            limits[6 + list(joint_order).index(fault.target)] *= fault.scale
+        if fault.kind == "joint_locked":  # the brake: a joint equality, switched on at from_s
+            if spec.joint(fault.target) is None:
+                raise PlantError(f"faults[{i}].target: joint_locked needs a joint, got {fault.target!r}")
+            spec.add_equality(
+                name=f"lock_{fault.target}",
+                type=mujoco.mjtEq.mjEQ_JOINT,
+                name1=fault.target,
+                active=False,
+                solref=[LOCK_TIMECONST_S, 1.0],
+            )
     labels = ["fx", "fy", "fz", "tx", "ty", "tz"]
     for k in range(6):
         spec.add_actuator(
@@ -306,6 +352,21 @@ class Plant:
         self._rng = np.random.default_rng(self.settings.noise.seed)
         self.applied_tau = np.zeros(6 + self.n_joints)
         self._forward_done = False
+        s = self.settings
+        self._actuators: ActuatorFaults | None = None
+        if s.faults or s.command_delay_samples:
+            self._actuators = ActuatorFaults(s.faults, joint_names, self.tau_limits, s.command_delay_samples)
+        self._locks = [
+            (
+                f,
+                mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_EQUALITY, f"lock_{f.target}"),
+                self._qadr[joint_names.index(f.target)],
+            )
+            for f in s.faults
+            if f.kind == "joint_locked"
+        ]
+        self._gyro_bias = np.array(s.noise.gyro_bias_rad_s, dtype=float)
+        self._bias_t: float | None = None
 
     # ---- state, in Pinocchio's conventions -------------------------------------------------
 
@@ -340,6 +401,10 @@ class Plant:
         self.applied_tau[:] = 0.0
         self._rng = np.random.default_rng(self.settings.noise.seed)
         self._forward_done = False
+        if self._actuators is not None:
+            self._actuators.reset()
+        self._gyro_bias = np.array(self.settings.noise.gyro_bias_rad_s, dtype=float)
+        self._bias_t = None
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
         """The true (q, v) in Pinocchio's conventions."""
@@ -359,7 +424,15 @@ class Plant:
             raise PlantError(f"command has shape {tau.shape}, expected {self.applied_tau.shape}")
         if not np.all(np.isfinite(tau)):
             raise PlantError("command is not finite")
-        self.applied_tau[:] = np.clip(tau, -self.tau_limits, self.tau_limits)
+        if self._actuators is None:
+            self.applied_tau[:] = np.clip(tau, -self.tau_limits, self.tau_limits)
+        else:  # delay, faults and lowered saturation (plant_sim.faults)
+            half = 0.5 * self.timestep
+            self.applied_tau[:] = self._actuators.apply(tau, self.t, half)
+            for f, eq, adr in self._locks:
+                if not self.data.eq_active[eq] and self.t + half >= f.from_s:
+                    self.model.eq_data[eq, 0] = self.data.qpos[adr] - self.model.qpos0[adr]
+                    self.data.eq_active[eq] = 1
         self.data.ctrl[:] = self.applied_tau
         return self.applied_tau
 
@@ -448,7 +521,7 @@ class Plant:
             mujoco.mju_mulQuat(out, _quat_xyzw_to_wxyz(qx), dq)
             return _quat_wxyz_to_xyzw(out)
 
-        return Measurement(
+        meas = Measurement(  # the draws in this order, so that a seed gives what it always gave
             t=self.t,
             joint_position=noisy(q[7:], n.joint_position_rad),
             joint_velocity=noisy(v[6:], n.joint_velocity_rad_s),
@@ -461,6 +534,22 @@ class Plant:
             contact_force=noisy(force, n.contact_force_n),
             in_contact=in_contact,
         )
+        if n.encoder_resolution_rad > 0:
+            res = n.encoder_resolution_rad
+            meas.joint_position = np.round(meas.joint_position / res) * res
+        if n.gyro_bias_drift_rad_s_sqrt_s > 0:  # the bias walks between two readings
+            if self._bias_t is not None and self.t > self._bias_t:
+                sigma = n.gyro_bias_drift_rad_s_sqrt_s * math.sqrt(self.t - self._bias_t)
+                self._gyro_bias += rng.normal(0.0, sigma, 3)
+            self._bias_t = self.t
+        if n.gyro_bias_drift_rad_s_sqrt_s > 0 or any(n.gyro_bias_rad_s):
+            meas.base_angular_velocity = meas.base_angular_velocity + self._gyro_bias
+        return meas
+
+    @property
+    def gyro_bias(self) -> np.ndarray:
+        """The gyros' bias now (base axes, rad/s): the truth, for tests and logs."""
+        return self._gyro_bias.copy()
 
 
 def _axis_angle(rotvec: np.ndarray) -> tuple[np.ndarray, float]:
