@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 
+from plant_sim.campaign.sampling import with_initial_offset
 from plant_sim.errors import PlantError
 from plant_sim.plant import SCALE_MAX, SEED_MAX, PlantSettings, load_plant_settings
 from plant_sim.scenario.closed_loop import CONTROLLERS, run_scenario
@@ -61,6 +62,8 @@ deadline_s = number(
     message=f"must be a finite number >= 0 and <= {bound_text(DEADLINE_MAX_S)} s",
 )
 seed = number(int, 0, strict=False, maximum=SEED_MAX, message="must be >= 0 and < 2^63")
+offset_m = number(float, -1.0, strict=False, maximum=1.0, message="must be a finite number within +-1 m")
+workers_n = number(int, 1, strict=False, maximum=1024, message="must be 1..1024")
 
 
 def _replace(option: str, settings: S, **changes: Any) -> S:
@@ -86,6 +89,8 @@ def _settings(args: argparse.Namespace) -> tuple[RobotModel, PlantSettings, Cont
         ctl = _replace(f"--deadline {args.deadline:g}", ctl, deadline_s=args.deadline)
     if args.no_bias:
         ctl = dataclasses.replace(ctl, bias=dataclasses.replace(ctl.bias, enabled=False))
+    if getattr(args, "initial_offset", None) is not None:
+        ctl = with_initial_offset(ctl, args.initial_offset, args.controller_config)
     if args.duration < ctl.sample_time_s:
         raise SuiteError(
             f"--duration {args.duration:g}: must be at least one sample, sample_time_s = {ctl.sample_time_s:g} s "
@@ -225,6 +230,20 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_campaign(args: argparse.Namespace) -> int:
+    from plant_sim.campaign.commands import campaign
+
+    with ProgressBar("campaign") as bar:
+        return campaign(
+            args.spec,
+            Path(args.out),
+            workers=args.workers,
+            scheduler=args.scheduler,
+            replay_id=args.replay,
+            on_progress=lambda done, total: bar.update(done / total),
+        )
+
+
 def build_parser() -> argparse.ArgumentParser:
     cfg = default_config_dir()
     parser = argparse.ArgumentParser(
@@ -267,6 +286,14 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument(
         "--initial-velocity-seed", type=seed, default=None, help="start from a seeded random velocity instead of rest"
     )
+    sim.add_argument(
+        "--initial-offset",
+        type=offset_m,
+        nargs=3,
+        metavar=("DX", "DY", "DZ"),
+        default=None,
+        help="move eq 23's centre by this (m, each within +-1): the end effector starts that much further off",
+    )
     common(sim)
     sim.set_defaults(func=cmd_simulate)
 
@@ -279,6 +306,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     common(cmp_)
     cmp_.set_defaults(func=cmd_compare)
+
+    camp = sub.add_parser(
+        "campaign", help="Monte-Carlo robustness campaign on Dask: every controller on sampled faulty plants"
+    )
+    camp.add_argument("spec", help="campaign spec YAML (config/campaign.yaml is the shipped one)")
+    camp.add_argument("--out", required=True, help="campaign folder: the table runs/, report.md; rerun to resume")
+    camp.add_argument("--workers", type=workers_n, default=None, help="LocalCluster workers (default: one per core)")
+    camp.add_argument("--scheduler", default=None, metavar="ADDRESS", help="an existing Dask scheduler instead")
+    camp.add_argument("--replay", default=None, metavar="RUN_ID", help="print the pnmpc simulate command of a row")
+    camp.set_defaults(func=cmd_campaign)
 
     sub.add_parser("start", help="start the ROS 2 node suite (pnmpc start --help)", add_help=False)
     sub.add_parser("record", help="record a running suite to a rosbag2 MCAP bag (pnmpc record --help)", add_help=False)
