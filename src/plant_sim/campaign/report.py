@@ -233,7 +233,10 @@ def _correlations(
         "",
     ]
     if not top:
-        return [*lines, "No sampled parameter varied.", ""]
+        fig = _figure((6, 2))
+        fig.text(0.5, 0.5, "no parameter varied over 3 runs or more of a controller", ha="center")
+        fig.savefig(out / "spearman.png", dpi=100)
+        return [*lines, "No parameter varied over 3 runs or more of a controller.", "", "![spearman](spearman.png)", ""]
     lines += ["| parameter | " + " | ".join(controllers) + " |", "|---|" + "---|" * len(controllers)]
     for p in top:
         lines.append(f"| {p} | " + " | ".join(f"{rho[c].get(p, math.nan):+.2f}" for c in controllers) + " |")

@@ -23,7 +23,7 @@ from pnmpc_core.errors import PnmpcError
 
 from ..faults import BASE_AXES, ActuatorFault, BodyError, is_nominal
 from ..plant import ContactSettings, PlantSettings, build_spec, load_plant_settings
-from .spec import CampaignSpec
+from .spec import CampaignSpec, clipped
 
 #: The sampled numbers of every plant, besides the bodies' (``mass.<body>`` and so on).
 SENSOR_COLUMNS = (
@@ -59,10 +59,6 @@ def parameter_columns(bodies: Sequence[str]) -> list[str]:
     ]
 
 
-def _sigma(x: float) -> float:
-    return max(0.0, x)
-
-
 def plant_draws(spec: CampaignSpec, index: int, bodies: Sequence[str], joints: Sequence[str]) -> dict[str, Any]:
     """The sampled numbers of plant ``index``, from the stream (spec.seed, index) alone.
 
@@ -76,16 +72,20 @@ def plant_draws(spec: CampaignSpec, index: int, bodies: Sequence[str], joints: S
     velocity_seed = int(rng.integers(0, 2**31))
     row["initial_velocity_seed"] = velocity_seed if spec.initial.random_velocity else None
     for col in OFFSET_COLUMNS:
-        row[col] = spec.initial.offset_m.draw(rng)
+        row[col] = clipped("offset_m", spec.initial.offset_m.draw(rng))
     s = spec.sensors
-    row["star_tracker_rad"] = _sigma(s.star_tracker_rad.draw(rng))
-    row["gyro_noise_rad_s"] = _sigma(s.gyro_noise_rad_s.draw(rng))
+
+    def sensor(name: str) -> float:
+        return clipped(name, getattr(s, name).draw(rng))
+
+    row["star_tracker_rad"] = sensor("star_tracker_rad")
+    row["gyro_noise_rad_s"] = sensor("gyro_noise_rad_s")
     for axis in "xyz":
-        row[f"gyro_bias_{axis}_rad_s"] = s.gyro_bias_rad_s.draw(rng)
-    row["gyro_bias_drift_rad_s_sqrt_s"] = _sigma(s.gyro_bias_drift_rad_s_sqrt_s.draw(rng))
-    row["encoder_noise_rad"] = _sigma(s.encoder_noise_rad.draw(rng))
-    row["encoder_resolution_rad"] = _sigma(s.encoder_resolution_rad.draw(rng))
-    row["joint_rate_noise_rad_s"] = _sigma(s.joint_rate_noise_rad_s.draw(rng))
+        row[f"gyro_bias_{axis}_rad_s"] = sensor("gyro_bias_rad_s")
+    row["gyro_bias_drift_rad_s_sqrt_s"] = sensor("gyro_bias_drift_rad_s_sqrt_s")
+    row["encoder_noise_rad"] = sensor("encoder_noise_rad")
+    row["encoder_resolution_rad"] = sensor("encoder_resolution_rad")
+    row["joint_rate_noise_rad_s"] = sensor("joint_rate_noise_rad_s")
     delays = spec.command_delay_samples
     row["command_delay_samples"] = int(delays[int(rng.integers(0, len(delays)))])
     f = spec.faults
@@ -94,22 +94,22 @@ def plant_draws(spec: CampaignSpec, index: int, bodies: Sequence[str], joints: S
     pool = list(f.joints) or list(joints)
     joint = pool[int(rng.integers(0, len(pool)))]
     axis_name = BASE_AXES[int(rng.integers(0, len(BASE_AXES)))]
-    from_s = f.from_s.draw(rng)
-    torque_scale = min(max(f.torque_scale.draw(rng), 0.0), 2.0)
-    saturation_scale = min(max(f.saturation_scale.draw(rng), 0.01), 1.0)
+    from_s = clipped("from_s", f.from_s.draw(rng))
+    torque_scale = clipped("torque_scale", f.torque_scale.draw(rng))
+    saturation_scale = clipped("saturation_scale", f.saturation_scale.draw(rng))
     if has_fault:
         row["fault_kind"] = kind
         row["fault_target"] = {"base_axis_lost": axis_name, "saturation": "all"}.get(kind, joint)
-        row["fault_from_s"] = max(0.0, from_s)
+        row["fault_from_s"] = from_s
         row["fault_scale"] = {"joint_scaled": torque_scale, "saturation": saturation_scale}.get(kind, 1.0)
     else:
         row["fault_kind"], row["fault_target"], row["fault_from_s"], row["fault_scale"] = "", "", None, None
     m = spec.model_error
     for b in bodies:
-        row[f"mass.{b}"] = min(max(m.mass.draw(rng), 0.01), 100.0)
-        row[f"inertia.{b}"] = min(max(m.inertia.draw(rng), 0.01), 100.0)
+        row[f"mass.{b}"] = clipped("mass", m.mass.draw(rng))
+        row[f"inertia.{b}"] = clipped("inertia", m.inertia.draw(rng))
         for axis in "xyz":
-            row[f"com_{axis}_m.{b}"] = min(max(m.com_offset_m.draw(rng), -1.0), 1.0)
+            row[f"com_{axis}_m.{b}"] = clipped("com_offset_m", m.com_offset_m.draw(rng))
     return row
 
 

@@ -55,25 +55,40 @@ class Dist:
             return self.mean + self.sigma * float(ndtri(min(max(u, 1e-16), 1 - 1e-16)))
         return self.value
 
-    def bounds(self) -> tuple[float, float]:
-        """The smallest and largest value a draw can take (a normal one: 8 sigma)."""
-        if self.kind == "uniform":
-            return self.low, self.high
-        if self.kind == "normal":
-            return self.mean - 8 * self.sigma, self.mean + 8 * self.sigma
-        return self.value, self.value
+
+#: The values a sampled parameter may take; a normal draw beyond them is clipped to them.
+DOMAINS: dict[str, tuple[float, float]] = {
+    "mass": (0.01, 100.0),
+    "inertia": (0.01, 100.0),
+    "com_offset_m": (-1.0, 1.0),
+    "star_tracker_rad": (0.0, 0.1),
+    "gyro_noise_rad_s": (0.0, 1.0),
+    "gyro_bias_rad_s": (-1.0, 1.0),
+    "gyro_bias_drift_rad_s_sqrt_s": (0.0, 1.0),
+    "encoder_noise_rad": (0.0, 0.1),
+    "encoder_resolution_rad": (0.0, 0.1),
+    "joint_rate_noise_rad_s": (0.0, 10.0),
+    "from_s": (0.0, DAY_S),
+    "torque_scale": (0.0, 2.0),
+    "saturation_scale": (0.01, 1.0),
+    "offset_m": (-1.0, 1.0),
+}
 
 
-def _check_dist(key: str, d: Dist, lo: float, hi: float, *, unit: str = "") -> None:
-    """A distribution whose draws must stay in [lo, hi] (a normal one within 8 sigma)."""
-    a, b = d.bounds()
-    for name, x in (("low" if d.kind == "uniform" else "mean", a), ("high" if d.kind == "uniform" else "sigma", b)):
+def clipped(name: str, x: float) -> float:
+    lo, hi = DOMAINS[name]
+    return min(max(x, lo), hi)
+
+
+def _check_dist(key: str, d: Dist) -> None:
+    """A distribution of the parameter ``key``: its fixed value, its uniform bounds or its normal
+    mean must lie in the parameter's domain (:data:`DOMAINS`)."""
+    lo, hi = DOMAINS[key]
+    fields = {"fixed": ("value",), "uniform": ("low", "high"), "normal": ("mean",)}[d.kind]
+    for name in fields:
+        x = getattr(d, name)
         if not lo <= x <= hi:
-            raise SettingsValueError(
-                f"{key}.{name if d.kind != 'fixed' else 'value'}",
-                f"draws must stay in [{lo:g}, {hi:g}]{' ' + unit if unit else ''} (a normal one within 8 sigma), "
-                f"but can reach {x:g}",
-            )
+            raise SettingsValueError(f"{key}.{name}", f"must be in [{lo:g}, {hi:g}], got {x:g}")
 
 
 @dataclass(frozen=True)
@@ -115,16 +130,15 @@ class ModelErrorSpec:
     com_offset_m: Dist = Dist()
 
     def __post_init__(self) -> None:
-        _check_dist("mass", self.mass, 0.01, 100.0)
-        _check_dist("inertia", self.inertia, 0.01, 100.0)
-        _check_dist("com_offset_m", self.com_offset_m, -1.0, 1.0, unit="m")
+        for name in ("mass", "inertia", "com_offset_m"):
+            _check_dist(name, getattr(self, name))
 
 
 @dataclass(frozen=True)
 class SensorSpec:
-    """Standard deviations and biases of the sensors (config/plant.yaml ``noise``). A normal
-    draw below zero for a standard deviation counts as zero; ``gyro_bias_rad_s`` is drawn for
-    each axis."""
+    """Standard deviations and biases of the sensors (config/plant.yaml ``noise``); a normal draw
+    below zero for a standard deviation counts as zero. ``gyro_bias_rad_s`` is drawn for each
+    axis."""
 
     star_tracker_rad: Dist = Dist()
     gyro_noise_rad_s: Dist = Dist()
@@ -135,16 +149,8 @@ class SensorSpec:
     joint_rate_noise_rad_s: Dist = Dist()
 
     def __post_init__(self) -> None:
-        for name, hi in (
-            ("star_tracker_rad", 0.1),
-            ("gyro_noise_rad_s", 1.0),
-            ("gyro_bias_drift_rad_s_sqrt_s", 1.0),
-            ("encoder_noise_rad", 0.1),
-            ("encoder_resolution_rad", 0.1),
-            ("joint_rate_noise_rad_s", 10.0),
-        ):
-            _check_dist(name, getattr(self, name), -hi, hi)
-        _check_dist("gyro_bias_rad_s", self.gyro_bias_rad_s, -1.0, 1.0, unit="rad/s")
+        for f in dataclasses.fields(self):
+            _check_dist(f.name, getattr(self, f.name))
 
 
 @dataclass(frozen=True)
@@ -165,9 +171,8 @@ class FaultSpec:
         check_range("probability", self.probability, 0.0, 1.0)
         if not self.kinds:
             raise SettingsValueError("kinds", "must name at least one fault kind")
-        _check_dist("from_s", self.from_s, 0.0, DAY_S, unit="s")
-        _check_dist("torque_scale", self.torque_scale, 0.0, 2.0)
-        _check_dist("saturation_scale", self.saturation_scale, 0.01, 1.0)
+        for name in ("from_s", "torque_scale", "saturation_scale"):
+            _check_dist(name, getattr(self, name))
 
 
 @dataclass(frozen=True)
@@ -181,7 +186,7 @@ class InitialSpec:
     offset_m: Dist = Dist()
 
     def __post_init__(self) -> None:
-        _check_dist("offset_m", self.offset_m, -1.0, 1.0, unit="m")
+        _check_dist("offset_m", self.offset_m)
 
 
 @dataclass(frozen=True)
