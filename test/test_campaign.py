@@ -141,8 +141,14 @@ def test_a_killed_campaign_resumes_runs_only_the_missing_rows_and_equals_an_unin
     whole = tmp_path / "whole"
     _campaign(procs, spec, whole, "--workers", "1")
     assert _what(_rows(whole)) == _what(after)
-    # and a finished campaign run again has nothing to do
+    # a finished campaign run again has nothing to do; with more runs, it runs only the new plants
     assert "8 in the table, 0 to run" in _campaign(procs, spec, out, "--workers", "1")
+    assert "9 runs (9 plants x 1 controllers): 8 in the table, 1 to run" in _campaign(
+        procs, spec, out, "--workers", "1", "--runs", "9"
+    )
+    extended = _rows(out)
+    assert extended[:8] == after
+    assert extended[8]["run_id"] == "p000008-passivity"
 
 
 def test_a_spec_error_names_the_file_and_the_key(procs, tmp_path) -> None:

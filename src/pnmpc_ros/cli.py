@@ -63,6 +63,7 @@ deadline_s = number(
 )
 seed = number(int, 0, strict=False, maximum=SEED_MAX, message="must be >= 0 and < 2^63")
 offset_m = number(float, -1.0, strict=False, maximum=1.0, message="must be a finite number within +-1 m")
+runs_n = number(int, 1, strict=False, maximum=1_000_000, message="must be 1..1000000")
 workers_n = number(int, 1, strict=False, maximum=1024, message="must be 1..1024")
 
 
@@ -240,6 +241,7 @@ def cmd_campaign(args: argparse.Namespace) -> int:
             workers=args.workers,
             scheduler=args.scheduler,
             replay_id=args.replay,
+            runs=args.runs,
             on_progress=lambda done, total: bar.update(done / total),
         )
 
@@ -314,6 +316,9 @@ def build_parser() -> argparse.ArgumentParser:
     camp.add_argument("--out", required=True, help="campaign folder: the table runs/, report.md; rerun to resume")
     camp.add_argument("--workers", type=workers_n, default=None, help="LocalCluster workers (default: one per core)")
     camp.add_argument("--scheduler", default=None, metavar="ADDRESS", help="an existing Dask scheduler instead")
+    camp.add_argument(
+        "--runs", type=runs_n, default=None, help="sampled plants, instead of the spec's (more extends a campaign)"
+    )
     camp.add_argument("--replay", default=None, metavar="RUN_ID", help="print the pnmpc simulate command of a row")
     camp.set_defaults(func=cmd_campaign)
 

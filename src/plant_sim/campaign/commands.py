@@ -29,9 +29,10 @@ def campaign(
     workers: int | None = None,
     scheduler: str | None = None,
     replay_id: str | None = None,
+    runs: int | None = None,
     on_progress: Callable[[int, int], None] | None = None,
 ) -> int:
-    spec = load_spec(spec_path)
+    spec = load_spec(spec_path, runs=runs)
     if replay_id is not None:
         table = read_table(out)
         rows = [] if table is None else [r for r in table.to_pylist() if r["run_id"] == replay_id]

@@ -9,6 +9,7 @@ command that replays it.
 from __future__ import annotations
 
 import dataclasses
+import os
 import shlex
 from collections.abc import Sequence
 from pathlib import Path
@@ -218,6 +219,12 @@ def plant_yaml(settings: PlantSettings) -> str:
     )
 
 
+def _shown(path: str | Path) -> str:
+    """A path as a command shows it: relative to the working directory when it lies below it."""
+    rel = os.path.relpath(path)
+    return rel if not rel.startswith("..") else str(path)
+
+
 def replay(row: dict[str, Any], folder: Path) -> str:
     """Write ``folder/<plant>.plant.yaml`` for the row and return the ``pnmpc simulate`` command
     that replays its run (into ``folder/<run_id>``)."""
@@ -234,16 +241,16 @@ def replay(row: dict[str, Any], folder: Path) -> str:
         "--deadline",
         repr(float(row["deadline_s"])),
         "--config",
-        row["robot_config"],
+        _shown(row["robot_config"]),
         "--controller-config",
-        row["controller_config"],
+        _shown(row["controller_config"]),
         "--plant-config",
-        str(path),
+        _shown(path),
     ]
     if row.get("initial_velocity_seed") is not None:
         args += ["--initial-velocity-seed", str(int(row["initial_velocity_seed"]))]
     offset = [float(row[c]) for c in OFFSET_COLUMNS]
     if any(offset):
         args += ["--initial-offset", *(repr(x) for x in offset)]
-    args += ["--out", str(folder / row["run_id"]), "--overwrite"]
+    args += ["--out", _shown(folder / row["run_id"]), "--overwrite"]
     return shlex.join(args)

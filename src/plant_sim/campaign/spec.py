@@ -250,12 +250,19 @@ class CampaignSpec:
         return d
 
     def digest(self) -> str:
-        return hashlib.sha256(json.dumps(self.canonical(), sort_keys=True).encode()).hexdigest()[:16]
+        """What the runs depend on: everything but ``runs`` (plant i's draws do not depend on how
+        many there are, so a campaign can be extended in its folder with more runs)."""
+        d = self.canonical()
+        d.pop("runs")
+        return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def load_spec(path: str | Path) -> CampaignSpec:
-    """The spec at ``path``, validated; its base configs must exist and its joints be known."""
+def load_spec(path: str | Path, *, runs: int | None = None) -> CampaignSpec:
+    """The spec at ``path``, validated; its base configs must exist and its joints be known.
+    ``runs`` overrides the spec's (``pnmpc campaign --runs``)."""
     spec = load_settings(CampaignSpec, path)
+    if runs is not None:
+        spec = dataclasses.replace(spec, runs=runs)
     object.__setattr__(spec, "source", str(path))  # frozen; set once, before anyone reads it
     for which in CONFIG_KINDS:
         p = spec.config_path(which)
