@@ -29,7 +29,15 @@ import time
 from pathlib import Path
 from typing import Any
 
+# One BLAS thread, as Dask's nanny gives its workers (distributed.nanny.pre-spawn-environ): set
+# before numpy loads its BLAS, so that the plain loop and the workers compute alike. (A 1 s PNMPC
+# run with OpenBLAS's default threads took 14 s instead of 1.9 s on this machine at load 9.)
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("MKL_NUM_THREADS", "1")
+
 from plant_sim.campaign.run import plain_loop, run_campaign
+from plant_sim.campaign.table import read_table
 from plant_sim.campaign.sampling import campaign_rows
 from plant_sim.campaign.spec import CampaignSpec, load_spec
 from pnmpc_core.description import default_config_dir
@@ -52,6 +60,8 @@ def _campaign(spec: CampaignSpec, workers: int) -> dict[str, Any]:
 
         result = run_campaign(spec, Path(tmp) / "c", workers=workers, log=log)
         wall = time.perf_counter() - t0
+        table = read_table(Path(tmp) / "c")
+        in_tasks = sum(table.column("wall_time_s").to_pylist()) if table is not None else 0.0
     start_up = (started[0] - t0) if started else 0.0
     runs = result.ran
     return {
@@ -60,6 +70,7 @@ def _campaign(spec: CampaignSpec, workers: int) -> dict[str, Any]:
         "wall_s": wall,
         "start_up_s": start_up,
         "runs_per_hour": 3600.0 * runs / (wall - start_up),
+        "in_tasks_s": in_tasks,
         "load": _load(),
     }
 
@@ -70,6 +81,7 @@ def main() -> int:
     ap.add_argument("--plants", type=int, default=4, help="plants per throughput campaign (each by every controller)")
     ap.add_argument("--duration", type=float, default=None, help="simulated s per run (default: the spec's)")
     ap.add_argument("--overhead-runs", type=int, default=12)
+    ap.add_argument("--reps", type=int, default=3, help="A/B repetitions of the overhead measurement")
     ap.add_argument("--skip-throughput", action="store_true")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
@@ -115,29 +127,35 @@ def main() -> int:
     )
     object.__setattr__(cheap, "source", spec.source)
     cheap_rows = campaign_rows(cheap)
-    loops, dasks = [], []
-    for _ in range(2):
+    loops, dasks, inside = [], [], []
+    for _ in range(args.reps):
         t0 = time.perf_counter()
         plain_loop(cheap_rows, cheap)
         loops.append(time.perf_counter() - t0)
         d = _campaign(cheap, 1)
         dasks.append(d["wall_s"] - d["start_up_s"])
+        inside.append(d["wall_s"] - d["start_up_s"] - d["in_tasks_s"])
     n = len(cheap_rows)
-    overhead = (statistics.median(dasks) - statistics.median(loops)) / n
+    # Two estimates: against the plain loop (A/B, each at its best of the reps: the least
+    # disturbed by the machine's other load), and within the campaign itself (its wall less the
+    # time the tasks measured inside the worker: scheduling, transfer, the Parquet rows).
+    ab = (min(dasks) - min(loops)) / n
+    within = statistics.median(inside) / n
     ten = per.get("pnmpc", 0.0) * 10.0 / duration
     out["overhead"] = {
         "runs": n,
         "loop_wall_s": loops,
         "dask_wall_s": dasks,
-        "per_run_s": overhead,
+        "dask_outside_tasks_s": inside,
+        "per_run_ab_s": ab,
+        "per_run_within_s": within,
         "pnmpc_10s_run_wall_s": ten,
-        "fraction_of_10s_pnmpc_run": overhead / ten if ten else None,
         "load": _load(),
     }
     print(
-        f"  overhead: loop {statistics.median(loops):.2f} s, 1-worker cluster {statistics.median(dasks):.2f} s for {n} "
-        f"runs: {1e3 * overhead:.0f} ms per run"
-        + (f" = {100 * overhead / ten:.2f} % of a 10 s PNMPC run ({ten:.1f} s wall)" if ten else "")
+        f"  overhead per run, {n} cheap runs x {args.reps}: loop {min(loops):.2f} s (best), 1-worker cluster "
+        f"{min(dasks):.2f} s (best): {1e3 * ab:.0f} ms per run; within the campaign {1e3 * within:.0f} ms per run"
+        + (f"; a 10 s PNMPC run takes {ten:.1f} s wall here ({100 * max(ab, within) / ten:.2f} %)" if ten else "")
         + f", load {_load()}",
         flush=True,
     )

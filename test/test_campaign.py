@@ -234,3 +234,46 @@ def test_the_shipped_spec_samples_every_imperfection(model: RobotModel) -> None:
     assert settings.noise.base_attitude_rad > 0
     assert settings.noise.encoder_resolution_rad > 0
     assert len(settings.perturbation.bodies) == len(model.description.joint_names()) + 2  # links, base, payload
+
+
+def test_a_worker_that_dies_is_recorded_in_its_row_and_the_campaign_goes_on(procs, tmp_path) -> None:
+    spec = write_yaml(
+        tmp_path / "spec.yaml",
+        {"runs": 4, "controllers": ["passivity"], "duration_s": 1.0, "success": {"steady_from_s": 0.5}},
+    )
+    out = tmp_path / "c"
+    campaign = procs.start([PNMPC, "campaign", str(spec), "--out", str(out), "--workers", "2"])
+
+    def workers() -> list[int]:
+        return [pid for pid, cmd in procs.tagged() if "spawn_main" in cmd and pid != campaign.popen.pid]
+
+    deadline = time.monotonic() + 120
+    while len(workers()) < 2:  # the cluster is up once both worker processes are
+        assert campaign.poll() is None, campaign.stderr
+        assert time.monotonic() < deadline, "no worker started in 120 s"
+        time.sleep(0.05)
+    time.sleep(1.0)  # into the first runs (each takes ~0.5-2 s of wall)
+    os.kill(workers()[0], signal.SIGKILL)
+    assert campaign.wait(300) == 0, campaign.stderr
+    rows = _rows(out)
+    assert len(rows) == 4
+    died = [r for r in rows if r["status"] == "worker_died"]
+    assert len(died) == 1, [(r["run_id"], r["status"], r["error"]) for r in rows]
+    assert died[0]["error"].startswith("KilledWorker")
+    assert all(r["status"] == "ok" for r in rows if r is not died[0])
+    assert "| worker_died | KilledWorker" in (out / "report.md").read_text()
+
+
+def test_the_table_docs_robustness_quotes_is_the_committed_reports() -> None:
+    root = Path(__file__).resolve().parents[1]
+    report = (root / "docs" / "results" / "robustness" / "report.md").read_text()
+    doc = (root / "docs" / "robustness.md").read_text()
+
+    def table(text: str) -> list[str]:
+        start = text.index("| controller | runs | errors | success |")
+        return text[start:].split("\n\n", 1)[0].splitlines()
+
+    assert table(doc) == table(report)
+    rows = read_table(root / "docs" / "results" / "robustness")
+    assert rows is not None
+    assert rows.num_rows == len(table(report)[2:]) * 15

@@ -31,7 +31,7 @@ from pnmpc_core.model import RobotModel
 from ..errors import PlantError
 from ..scenario.closed_loop import run_scenario
 from ..scenario.metrics import settling_time
-from .sampling import campaign_rows, controller_settings, plant_settings
+from .sampling import campaign_rows, controller_settings, plant_settings, row_config
 from .spec import CampaignSpec, SuccessCriteria
 from .table import TableWriter, compact, done_ids, read_table
 
@@ -129,7 +129,7 @@ def run_one(row: dict[str, Any], criteria: dict[str, float]) -> dict[str, Any]:
     wall0 = time.perf_counter()
     out = _blank(row)
     try:
-        model = _model(row["robot_config"])
+        model = _model(str(row_config(row, "robot")))
         result = run_scenario(
             model,
             plant_settings(row),

@@ -19,12 +19,12 @@ import numpy as np
 import yaml
 
 from pnmpc_core.controller import ControllerSettings, load_controller_settings
-from pnmpc_core.description import RobotDescription, load_robot_description
+from pnmpc_core.description import RobotDescription, default_config_dir, load_robot_description
 from pnmpc_core.errors import PnmpcError
 
 from ..faults import BASE_AXES, ActuatorFault, BodyError, is_nominal
 from ..plant import ContactSettings, PlantSettings, build_spec, load_plant_settings
-from .spec import CampaignSpec, clipped
+from .spec import CONFIG_KINDS, CampaignSpec, clipped
 
 #: The sampled numbers of every plant, besides the bodies' (``mass.<body>`` and so on).
 SENSOR_COLUMNS = (
@@ -126,15 +126,20 @@ def campaign_rows(spec: CampaignSpec) -> list[dict[str, Any]]:
     common = {
         "duration_s": spec.duration_s,
         "deadline_s": spec.deadline_s,
-        "robot_config": str(spec.config_path("robot")),
-        "plant_config": str(spec.config_path("plant")),
-        "controller_config": str(spec.config_path("controller")),
+        # "" for a shipped config, so that a table does not depend on where the package lives
+        **{f"{k}_config": str(spec.config_path(k)) if getattr(spec.configs, k) else "" for k in CONFIG_KINDS},
     }
     rows: list[dict[str, Any]] = []
     for i in range(spec.runs):
         draws = plant_draws(spec, i, bodies, joints)
         rows.extend({"run_id": run_id(i, c), "controller": c, **common, **draws} for c in spec.controllers)
     return rows
+
+
+def row_config(row: dict[str, Any], which: str) -> Path:
+    """A base config a row names: its path, or the shipped one for ""."""
+    given = row[f"{which}_config"]
+    return Path(given) if given else default_config_dir() / f"{which}.yaml"
 
 
 def _bodies_of(row: dict[str, Any]) -> list[str]:
@@ -144,7 +149,7 @@ def _bodies_of(row: dict[str, Any]) -> list[str]:
 def plant_settings(row: dict[str, Any], base: PlantSettings | None = None) -> PlantSettings:
     """The plant a row's run used: its base plant config with the row's draws on top."""
     if base is None:
-        base = load_plant_settings(row["plant_config"])
+        base = load_plant_settings(row_config(row, "plant"))
     noise = dataclasses.replace(
         base.noise,
         seed=int(row["noise_seed"]),
@@ -165,7 +170,7 @@ def plant_settings(row: dict[str, Any], base: PlantSettings | None = None) -> Pl
         )
         if not is_nominal(err):
             if b in bodies:
-                raise PnmpcError(f"{row['plant_config']}: perturbation.bodies.{b}: also sampled by the campaign")
+                raise PnmpcError(f"{row_config(row, 'plant')}: perturbation.bodies.{b}: also sampled by the campaign")
             bodies[b] = err
     faults = base.faults
     if row["fault_kind"]:
@@ -199,9 +204,9 @@ def with_initial_offset(ctl: ControllerSettings, offset: Sequence[float], source
 
 def controller_settings(row: dict[str, Any]) -> ControllerSettings:
     """The controller a row's run used: its base config, the row's deadline and initial offset."""
-    ctl = load_controller_settings(row["controller_config"])
+    ctl = load_controller_settings(row_config(row, "controller"))
     ctl = dataclasses.replace(ctl, deadline_s=row["deadline_s"])
-    return with_initial_offset(ctl, [row[c] for c in OFFSET_COLUMNS], row["controller_config"])
+    return with_initial_offset(ctl, [row[c] for c in OFFSET_COLUMNS], str(row_config(row, "controller")))
 
 
 def _plain(x: Any) -> Any:
@@ -240,13 +245,11 @@ def replay(row: dict[str, Any], folder: Path) -> str:
         repr(float(row["duration_s"])),
         "--deadline",
         repr(float(row["deadline_s"])),
-        "--config",
-        _shown(row["robot_config"]),
-        "--controller-config",
-        _shown(row["controller_config"]),
-        "--plant-config",
-        _shown(path),
     ]
+    for which, option in (("robot", "--config"), ("controller", "--controller-config")):
+        if row[f"{which}_config"]:
+            args += [option, _shown(row[f"{which}_config"])]
+    args += ["--plant-config", _shown(path)]
     if row.get("initial_velocity_seed") is not None:
         args += ["--initial-velocity-seed", str(int(row["initial_velocity_seed"]))]
     offset = [float(row[c]) for c in OFFSET_COLUMNS]

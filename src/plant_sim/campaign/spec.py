@@ -243,10 +243,12 @@ class CampaignSpec:
         return p.resolve()
 
     def canonical(self) -> dict[str, Any]:
-        """The spec as plain data, base configs resolved: what a campaign's folder records."""
+        """The spec as plain data, what a campaign's folder records: a base config the spec names
+        by its resolved path, a shipped one as "" (so that the folder does not depend on where
+        the package lives)."""
         d = dataclasses.asdict(self)
         d.pop("source")
-        d["configs"] = {k: str(self.config_path(k)) for k in CONFIG_KINDS}
+        d["configs"] = {k: str(self.config_path(k)) if getattr(self.configs, k) else "" for k in CONFIG_KINDS}
         return d
 
     def digest(self) -> str:
