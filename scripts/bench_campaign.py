@@ -37,9 +37,9 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 from plant_sim.campaign.run import plain_loop, run_campaign
-from plant_sim.campaign.table import read_table
 from plant_sim.campaign.sampling import campaign_rows
 from plant_sim.campaign.spec import CampaignSpec, load_spec
+from plant_sim.campaign.table import read_table
 from pnmpc_core.description import default_config_dir
 
 
