@@ -248,19 +248,22 @@ def test_a_worker_that_dies_is_recorded_in_its_row_and_the_campaign_goes_on(proc
         return [pid for pid, cmd in procs.tagged() if "spawn_main" in cmd and pid != campaign.popen.pid]
 
     deadline = time.monotonic() + 120
-    while len(workers()) < 2:  # the cluster is up once both worker processes are
+    while "LocalCluster: 2 workers" not in campaign.stderr:  # printed once the cluster is up
         assert campaign.poll() is None, campaign.stderr
-        assert time.monotonic() < deadline, "no worker started in 120 s"
+        assert time.monotonic() < deadline, "no cluster in 120 s"
         time.sleep(0.05)
+    assert len(workers()) == 2
     time.sleep(1.0)  # into the first runs (each takes ~0.5-2 s of wall)
     os.kill(workers()[0], signal.SIGKILL)
     assert campaign.wait(300) == 0, campaign.stderr
     rows = _rows(out)
     assert len(rows) == 4
     died = [r for r in rows if r["status"] == "worker_died"]
-    assert len(died) == 1, [(r["run_id"], r["status"], r["error"]) for r in rows]
-    assert died[0]["error"].startswith("KilledWorker")
-    assert all(r["status"] == "ok" for r in rows if r is not died[0])
+    # the run it was running, and one Dask may already have handed it
+    assert 1 <= len(died) <= 2, [(r["run_id"], r["status"], r["error"]) for r in rows]
+    assert all(r["error"].startswith("KilledWorker") and not r["success"] for r in died)
+    assert all(r["status"] == "ok" for r in rows if r["status"] != "worker_died")
+    assert len(died) < len(rows)
     assert "| worker_died | KilledWorker" in (out / "report.md").read_text()
 
 

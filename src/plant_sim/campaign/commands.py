@@ -41,7 +41,12 @@ def campaign(
         print(replay(rows[0], out / "replay"))
         return 0
     signal.signal(signal.SIGTERM, _terminate)
-    result = run_campaign(spec, out, workers=workers, scheduler=scheduler, on_progress=on_progress, log=_log)
+    try:
+        result = run_campaign(spec, out, workers=workers, scheduler=scheduler, on_progress=on_progress, log=_log)
+    except KeyboardInterrupt:  # the rows so far are in the table: report them, then stop
+        if read_table(out) is not None:
+            _log(f"interrupted; wrote {write_report(spec, out)} from the rows so far")
+        raise
     _log(
         f"ran {result.ran} runs in {result.wall_time_s:.1f} s ({result.failed} failed); "
         f"table: {result.already_done + result.ran} of {result.total} runs"

@@ -241,13 +241,29 @@ def _run_on_dask(
     writer = TableWriter(out)
     ran = failed = 0
     # A task whose worker dies is not retried on another: it is recorded, and the campaign goes on.
-    with dask.config.set({"distributed.scheduler.allowed-failures": 0, "distributed.admin.tick.limit": "30s"}):
+    # Tasks are queued on the scheduler, not on the workers (the runs are long: nothing to gain
+    # from a queue on the worker), so that a worker's death takes few runs with it.
+    config = {
+        "distributed.scheduler.allowed-failures": 0,
+        "distributed.scheduler.worker-saturation": 1.0,
+        "distributed.admin.tick.limit": "30s",
+    }
+    with dask.config.set(config):
         cluster = None
         if scheduler is None:
             n = workers or os.cpu_count() or 1
-            cluster = LocalCluster(
-                n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None, silence_logs=logging.ERROR
-            )
+            try:
+                cluster = LocalCluster(
+                    n_workers=n,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=None,
+                    silence_logs=logging.ERROR,
+                )
+            except Exception as exc:  # a worker process that could not start: one line, not Dask's traceback
+                raise PnmpcError(
+                    f"the LocalCluster of {n} workers did not start: {type(exc).__name__}: {exc}"
+                ) from None
             log(f"LocalCluster: {n} worker{'s' if n > 1 else ''}, one thread each")
         try:
             with Client(cluster if cluster is not None else scheduler) as client:
