@@ -280,3 +280,32 @@ def test_the_table_docs_robustness_quotes_is_the_committed_reports() -> None:
     rows = read_table(root / "docs" / "results" / "robustness")
     assert rows is not None
     assert rows.num_rows == len(table(report)[2:]) * 15
+
+
+def _free_port() -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def test_a_campaign_runs_on_an_existing_scheduler(procs, tmp_path) -> None:
+    dask = str(Path(PNMPC).with_name("dask"))
+    address = f"tcp://127.0.0.1:{_free_port()}"
+    port = address.rsplit(":", 1)[1]
+    scheduler = procs.start([dask, "scheduler", "--host", "127.0.0.1", "--port", port, "--no-dashboard"])
+    worker = procs.start([dask, "worker", address, "--nthreads", "1", "--host", "127.0.0.1", "--no-dashboard"])
+    deadline = time.monotonic() + 120
+    while "Registered to" not in worker.stderr:
+        assert scheduler.poll() is None, scheduler.stderr
+        assert worker.poll() is None, worker.stderr
+        assert time.monotonic() < deadline, "the worker did not register in 120 s"
+        time.sleep(0.1)
+    spec = write_yaml(tmp_path / "spec.yaml", {**SPEC, "controllers": ["passivity"]})
+    log = _campaign(procs, spec, tmp_path / "c", "--scheduler", address)
+    assert f"scheduler {address}: 1 workers" in log
+    assert "LocalCluster" not in log
+    rows = _rows(tmp_path / "c")
+    assert [r["status"] for r in rows] == ["ok", "ok"]
+    assert all(r["worker"].startswith("tcp://127.0.0.1:") for r in rows)
