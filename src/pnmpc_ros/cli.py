@@ -235,6 +235,16 @@ def cmd_campaign(args: argparse.Namespace) -> int:
     from plant_sim.campaign.commands import campaign
 
     with ProgressBar("campaign") as bar:
+        drawn = [False]
+
+        def progress(done: int, total: int) -> None:
+            bar.update(done / total)
+            drawn[0] = bar.enabled
+
+        def log(text: str) -> None:  # a line after the bar starts on a line of its own
+            print(("\n" if drawn[0] else "") + text, file=sys.stderr, flush=True)
+            drawn[0] = False
+
         return campaign(
             args.spec,
             Path(args.out),
@@ -242,7 +252,8 @@ def cmd_campaign(args: argparse.Namespace) -> int:
             scheduler=args.scheduler,
             replay_id=args.replay,
             runs=args.runs,
-            on_progress=lambda done, total: bar.update(done / total),
+            on_progress=progress,
+            log=log,
         )
 
 

@@ -31,7 +31,11 @@ def campaign(
     replay_id: str | None = None,
     runs: int | None = None,
     on_progress: Callable[[int, int], None] | None = None,
+    log: Callable[[str], None] | None = None,
 ) -> int:
+    """Run the campaign of ``spec_path`` in ``out`` (or print a row's replay command); 0 once
+    the table is complete. ``log`` takes the progress lines (default: stderr)."""
+    _log = log or _stderr
     spec = load_spec(spec_path, runs=runs)
     if replay_id is not None:
         table = read_table(out)
@@ -56,5 +60,5 @@ def campaign(
     return 0 if result.complete else 1
 
 
-def _log(text: str) -> None:
+def _stderr(text: str) -> None:
     print(text, file=sys.stderr, flush=True)
