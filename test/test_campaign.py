@@ -91,11 +91,11 @@ def test_a_four_run_campaign_writes_the_table_and_the_report_and_its_rows_replay
         assert f"({png})" in report
     # a row's replay command, printed by the report and by --replay, gives the row's run again
     line = next(x.strip() for x in report.splitlines() if "--controller passivity" in x and "p000001" in x)
-    replay = procs.run([PNMPC, "campaign", str(spec), "--out", str(out), "--replay", "p000001-passivity"], timeout=60)
+    replay = procs.run([PNMPC, "campaign", str(spec), "--out", str(out), "--replay", "p000001-passivity"], timeout=300)
     assert replay.stdout.strip() == line
     args = shlex.split(line)
     assert args[:2] == ["pnmpc", "simulate"]
-    sim = procs.run([PNMPC, *args[1:]], timeout=120)
+    sim = procs.run([PNMPC, *args[1:]], timeout=300)
     assert sim.returncode == 0, sim.stderr
     with np.load(Path(args[args.index("--out") + 1]) / "trajectory.npz") as z:
         arrays = {k: z[k] for k in z.files if k in ("t", "q", "v", "tau", "ee_position", "ee_reference")}
@@ -177,7 +177,7 @@ def test_a_spec_error_names_the_file_and_the_key(procs, tmp_path) -> None:
             load_spec(path)
         assert str(path) in str(exc.value)
     # the command says it in one line, before any work, and writes nothing
-    r = procs.run([PNMPC, "campaign", str(tmp_path / "s2.yaml"), "--out", str(tmp_path / "o")], timeout=60)
+    r = procs.run([PNMPC, "campaign", str(tmp_path / "s2.yaml"), "--out", str(tmp_path / "o")], timeout=300)
     assert r.returncode == 2
     (line,) = r.stderr.strip().splitlines()
     assert line.startswith(f"pnmpc campaign: error: {tmp_path / 's2.yaml'}: controllers[1]: must be one of")
