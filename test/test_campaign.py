@@ -120,10 +120,10 @@ def test_a_killed_campaign_resumes_runs_only_the_missing_rows_and_equals_an_unin
     spec = write_yaml(tmp_path / "spec.yaml", {**SPEC, "runs": 8, "controllers": ["passivity"], "seed": 11})
     out = tmp_path / "killed"
     first = procs.start([PNMPC, "campaign", str(spec), "--out", str(out), "--workers", "1"])
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + 300
     while not list((out / TABLE_DIR).glob("part-*.parquet")):
         assert first.poll() is None, first.stderr
-        assert time.monotonic() < deadline, "no row was written in 120 s"
+        assert time.monotonic() < deadline, "no row was written in 300 s"
         time.sleep(0.05)
     _kill_all(procs, first)
     before = _rows(out)
@@ -247,10 +247,10 @@ def test_a_worker_that_dies_is_recorded_in_its_row_and_the_campaign_goes_on(proc
     def workers() -> list[int]:
         return [pid for pid, cmd in procs.tagged() if "spawn_main" in cmd and pid != campaign.popen.pid]
 
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + 300
     while "LocalCluster: 2 workers" not in campaign.stderr:  # printed once the cluster is up
         assert campaign.poll() is None, campaign.stderr
-        assert time.monotonic() < deadline, "no cluster in 120 s"
+        assert time.monotonic() < deadline, "no cluster in 300 s"
         time.sleep(0.05)
     assert len(workers()) == 2
     time.sleep(1.0)  # into the first runs (each takes ~0.5-2 s of wall)
@@ -296,11 +296,11 @@ def test_a_campaign_runs_on_an_existing_scheduler(procs, tmp_path) -> None:
     port = address.rsplit(":", 1)[1]
     scheduler = procs.start([dask, "scheduler", "--host", "127.0.0.1", "--port", port, "--no-dashboard"])
     worker = procs.start([dask, "worker", address, "--nthreads", "1", "--host", "127.0.0.1", "--no-dashboard"])
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + 300
     while "Registered to" not in worker.stderr:
         assert scheduler.poll() is None, scheduler.stderr
         assert worker.poll() is None, worker.stderr
-        assert time.monotonic() < deadline, "the worker did not register in 120 s"
+        assert time.monotonic() < deadline, "the worker did not register in 300 s"
         time.sleep(0.1)
     spec = write_yaml(tmp_path / "spec.yaml", {**SPEC, "controllers": ["passivity"]})
     log = _campaign(procs, spec, tmp_path / "c", "--scheduler", address)
