@@ -27,6 +27,7 @@ import pinocchio as pin
 from . import euler
 from .description import BASE_LINK, RobotDescription, load_robot_description
 from .errors import PnmpcError
+from .ik import solve_arm_ik
 from .urdf import build_urdf
 
 LWA = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
@@ -62,7 +63,10 @@ class RobotModel:
     def __init__(self, description: RobotDescription) -> None:
         self.description = description
         self.urdf = build_urdf(description)
-        self.pin_model: pin.Model = pin.buildModelFromXML(self.urdf, pin.JointModelFreeFlyer())
+        try:
+            self.pin_model: pin.Model = pin.buildModelFromXML(self.urdf, pin.JointModelFreeFlyer())
+        except (RuntimeError, ValueError) as exc:  # urdfdom's or Pinocchio's refusal of the merged URDF
+            raise PnmpcError(f"Pinocchio refused the robot's URDF: {exc}") from None
         self.pin_model.gravity = pin.Motion.Zero()  # free flight: orbital dynamics neglected, as in the paper
         m = self.pin_model
         arm_q, arm_v, arm_task = [], [], []
@@ -91,21 +95,51 @@ class RobotModel:
         self.ee_frames = tuple(m.getFrameId(a.ee_frame) for a in description.arms)
         self.torque_limits = description.torque_limits(self.layout.joint_names)
         self.total_mass = float(pin.computeTotalMass(m))
+        self._q0 = self._initial_configuration()
 
     @classmethod
     def from_yaml(cls, path: str | Path) -> RobotModel:
-        return cls(load_robot_description(path))
+        description = load_robot_description(path)
+        try:
+            return cls(description)
+        except PnmpcError as exc:  # built from a valid description, yet refused: say which file
+            raise PnmpcError(f"{path}: {exc}") from None
 
-    def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
-        """(q, v) of the description: initial base pose and arm angles, at rest."""
+    def _initial_configuration(self) -> np.ndarray:
         sc = self.description.spacecraft
         q = pin.neutral(self.pin_model)
         q[0:3] = sc.initial_position_m
         R = euler.rotation_from_euler132(np.asarray(sc.initial_euler132_rad))
         q[3:7] = pin.Quaternion(R).coeffs()
-        for arm, sl in zip(self.description.arms, self.layout.arm_q, strict=True):
-            q[sl] = arm.initial_q_rad
-        return q, np.zeros(self.layout.n_v)
+        base = pin.SE3(R, np.asarray(sc.initial_position_m, dtype=float))
+        for i, (arm, sl) in enumerate(zip(self.description.arms, self.layout.arm_q, strict=True)):
+            if arm.initial_q_rad is not None:
+                q[sl] = arm.initial_q_rad
+            pose = arm.initial_ee_pose
+            if pose is None:
+                continue
+            target = base * pin.SE3(pin.rpy.rpyToMatrix(np.asarray(pose.rpy_rad)), np.asarray(pose.xyz_m, dtype=float))
+            q = solve_arm_ik(
+                self.pin_model,
+                q,
+                self.ee_frames[i],
+                sl,
+                self.layout.arm_v[i],
+                target,
+                arm.position_limits(),
+                start_given=arm.initial_q_rad is not None,
+                what=f"arms[{i}].initial_ee_pose (arm {arm.name!r})",
+            )
+        return q
+
+    def initial_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """(q, v) of the description: initial base pose and arm angles (given or by IK), at rest."""
+        return self._q0.copy(), np.zeros(self.layout.n_v)
+
+    @property
+    def has_null_space(self) -> bool:
+        """Whether J (n_task x n_v) leaves joint motion that the task does not see (n_v > n_task)."""
+        return self.layout.n_v > self.layout.n_task
 
     def create_workspace(self) -> Workspace:
         return Workspace(self)
