@@ -94,9 +94,10 @@ def outcome(
     finite = all(np.all(np.isfinite(arrays[k])) for k in ("q", "v", "tau", "ee_position"))
     rms = float(np.sqrt(np.mean(err[steady] ** 2))) if steady.any() else None
     settle = settling_time(t, err, criteria.settled_m)
-    limits = np.array([j.position_limit_rad for a in model.description.arms for j in a.joints])
-    order = [model.description.joint_names().index(n) for n in model.layout.joint_names]
-    beyond = bool(np.any(np.abs(arrays["q"][:, 7:]) > limits[order]))
+    # the joints' position limits as the model has them (its q past the base's 7, in q's order)
+    lower, upper = model.pin_model.lowerPositionLimit[7:], model.pin_model.upperPositionLimit[7:]
+    q_joints = arrays["q"][:, 7:]
+    beyond = bool(np.any(q_joints > upper) or np.any(q_joints < lower))
     rate = float(np.abs(arrays["v"][:, 6:]).max())
     limit_exceeded = beyond or rate > criteria.max_joint_rate_rad_s
     success = bool(
