@@ -40,6 +40,7 @@ import numpy as np
 
 from .errors import PnmpcError
 from .model import RobotModel, task_error
+from .plan import Plan
 from .process_model import bias
 from .qp import INF, QpResult, SolverSettings, make_solver
 from .reference import Reference, ReferenceSettings
@@ -211,6 +212,7 @@ class ControlOutput:
     e: np.ndarray
     edot: np.ndarray
     diagnostics: Diagnostics
+    plan: Plan | None = None  # this sample's du over the horizon's blocks, for a servo (pnmpc_core.servo)
 
 
 def _sqrtm_spd(A: np.ndarray) -> np.ndarray:
@@ -276,6 +278,7 @@ class PnmpcController:
             self.A_mask = A_mask
             self._qp = make_solver(H_mask, A_mask, settings.solver)
         self.last: ControlOutput | None = None
+        self.plan_du = np.zeros((len(self.blocks), n))  # du per block of the last solved QP
         self.last_qp: tuple[np.ndarray, ...] | None = None
 
     def gain_matrices(self, g: GainSettings) -> tuple[np.ndarray, np.ndarray]:
@@ -421,6 +424,7 @@ class PnmpcController:
         diag = Diagnostics(t=t, constraint_imposed=self.imposes_passivity)
         diag.V = float(0.5 * edot @ td.Lambda @ edot + 0.5 * e @ self.R @ e)
         du0 = np.zeros(n)
+        du_plan = np.zeros((len(self.blocks), n))
         if self._qp is not None:
             try:
                 du0, res, reason = self._solve(td, x0, edot, F_ff, tau0)
@@ -431,6 +435,9 @@ class PnmpcController:
             if reason:
                 diag.fallback, diag.fallback_reason = True, reason
                 du0 = np.zeros(n)
+            else:
+                du_plan[1:] = self.plan_du[1:]
+            du_plan[0] = du0
         else:
             diag.status = "passivity law"
         F_cmd = F_s + du0
@@ -448,7 +455,8 @@ class PnmpcController:
         diag.passivity_margin = (-p.rho * zz - p.nu_p * ww) - wz
         diag.passivity_scale = math.sqrt(zz * ww) + p.rho * zz + p.nu_p * ww  # |w||z| bounds |w^T z|
         diag.step_time_s = time.perf_counter() - t_start
-        out = ControlOutput(tau=tau_applied, F=F_applied, F_s=F_s, e=e, edot=edot, diagnostics=diag)
+        plan = Plan(t=t, sample_time_s=self.Ts, blocking=self.blocks, du=du_plan, a_b=self.a_b.copy())
+        out = ControlOutput(tau=tau_applied, F=F_applied, F_s=F_s, e=e, edot=edot, diagnostics=diag, plan=plan)
         self.last = out
         return out
 
@@ -501,6 +509,7 @@ class PnmpcController:
             if not res.solved or res.x is None:
                 return du0, res, f"QP not solved ({res.status})"
             du0 = T @ res.x[:n]
+            self.plan_du = (Tf @ res.x).reshape(len(self.blocks), n)
             if not (impose and p.nu_p > 0):
                 break
             w_now = du0 - KDz

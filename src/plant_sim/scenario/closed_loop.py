@@ -17,7 +17,7 @@ import numpy as np
 from pnmpc_core.control_computer import ControlComputer
 from pnmpc_core.controller import ControllerSettings, Diagnostics, PnmpcController, is_variant
 from pnmpc_core.model import RobotModel, initial_task_pose, task_kinematics
-from pnmpc_core.reference import make_reference
+from pnmpc_core.reference import Reference, make_reference
 
 from ..errors import PlantError
 from ..plant import Measurement, Plant, PlantSettings
@@ -78,6 +78,27 @@ def run_scenario(
     traj = run(plant, control, duration_s=duration_s, control_period_s=Ts, on_progress=on_progress)
     wall = time.perf_counter() - wall0
     arrays = traj.arrays()
+    add_tracking_arrays(model, controller_settings, reference, arrays)
+    if diags:
+        for name in ("V", "supply_rate", "passivity_margin", "passivity_scale", "solve_time_s", "step_time_s"):
+            arrays[name] = np.array([getattr(d, name) for d in diags])
+        arrays["fallback"] = np.array([d.fallback for d in diags])
+        arrays["saturated"] = np.array([d.saturated for d in diags])
+        arrays["iterations"] = np.array([d.iterations for d in diags])
+        arrays["constraint_imposed"] = np.array([d.constraint_imposed for d in diags])
+        for key, vals in extra.items():
+            arrays[key] = np.asarray(vals)
+    metrics = scenario_metrics(arrays, controller=controller)
+    metrics["wall_time_s"] = wall
+    metrics["realtime_factor"] = float(arrays["t"][-1] / wall) if wall > 0 else None
+    metrics["tracked_arm"] = controller_settings.reference.arm
+    return ScenarioResult(arrays=arrays, metrics=metrics, wall_time_s=wall)
+
+
+def add_tracking_arrays(
+    model: RobotModel, controller_settings: ControllerSettings, reference: Reference, arrays: dict[str, np.ndarray]
+) -> None:
+    """The tracked end effector's position and velocity, and their references, into ``arrays``."""
     arm = controller_settings.reference.arm
     a_idx = model.layout.arm_index(arm)
     mu_r, mud_r, _ = reference.sample(arrays["t"])
@@ -92,17 +113,3 @@ def run_scenario(
         task_kinematics(model, ws, q, v)
         ee_vel[k] = ws.mudot[pos]
     arrays["ee_velocity"] = ee_vel
-    if diags:
-        for name in ("V", "supply_rate", "passivity_margin", "passivity_scale", "solve_time_s", "step_time_s"):
-            arrays[name] = np.array([getattr(d, name) for d in diags])
-        arrays["fallback"] = np.array([d.fallback for d in diags])
-        arrays["saturated"] = np.array([d.saturated for d in diags])
-        arrays["iterations"] = np.array([d.iterations for d in diags])
-        arrays["constraint_imposed"] = np.array([d.constraint_imposed for d in diags])
-        for key, vals in extra.items():
-            arrays[key] = np.asarray(vals)
-    metrics = scenario_metrics(arrays, controller=controller)
-    metrics["wall_time_s"] = wall
-    metrics["realtime_factor"] = float(arrays["t"][-1] / wall) if wall > 0 else None
-    metrics["tracked_arm"] = arm
-    return ScenarioResult(arrays=arrays, metrics=metrics, wall_time_s=wall)
