@@ -13,11 +13,14 @@ imposes on its first move):
     w^T z <= -rho z^T z - nu_p w^T w,   z = edot,   w = F - F_s - K_d z,   F = Jbar^T tau.
 
 With nu_p = 0 this is one half-space a^T tau <= b in the torque (a = Jbar z), and the servo takes
-the point of {|tau| <= limits} and that half-space nearest the clipped command (distances
-measured in fractions of each actuator's limit): the constraint then holds at every tick,
-not only at the MPC's samples. With nu_p > 0 the ball is cut by supporting planes, as the
-controller does, and what a cut leaves outside is pulled back along the segment to the clipped
-F_s. A plan older than its horizon (or none, or one from the future) gives F_s alone, flagged.
+the point of {|tau| <= limits} and that half-space nearest the unclipped command (distances
+measured in fractions of each actuator's limit): the constraint then holds at every tick, not
+only at the MPC's samples. If the clipped command already meets it, it is applied as it is.
+With nu_p > 0 the ball is cut by supporting planes, as the controller does, and what a cut
+leaves outside is pulled back along the segment to the clipped F_s.
+
+A plan older than its horizon (or none, or one from the future) gives F_s alone, flagged; F_s
+keeps the last plan's bias estimate a_b, as the controller's own fallback does.
 
 The pieces are kept the Pinocchio way: :class:`Servo` holds the constants (gains, limits,
 reference), :class:`ServoWorkspace` the buffers and counters of one loop.
@@ -42,6 +45,10 @@ from .task_space import task_dynamics
 #: How far inside the half-space a projection aims, relative to its terms' size: roundoff of
 #: Jbar^T tau must not carry the projected point back out.
 PROJECTION_INSET = 1e-12
+#: A violation up to this fraction of the constraint's terms' size is roundoff (the QP's own
+#: answer, mended to 1e-12 by the controller, carried through Jbar^T J^T): left as it is, ten
+#: times inside what counts as a violation (plant_sim.scenario.metrics, 1e-9).
+ROUNDOFF_REL = 1e-10
 #: The oldest plan a servo may be told to use, whatever the horizon (s).
 MAX_PLAN_AGE_MAX_S = 10.0
 
@@ -167,6 +174,7 @@ class Servo:
                 raise PnmpcError(f"servo: the plan has {plan.du.shape[1]} task coordinates, the robot {self.n}")
             age = t - plan.t
             diag.plan_age_s = age
+            a_b = plan.a_b  # the bias estimate holds even when the plan's du no longer does
             block = plan.block_at(t)
             if age < -1e-9 * plan.sample_time_s:
                 reason = "plan from the future"
@@ -174,7 +182,7 @@ class Servo:
                 reason = "plan older than its horizon"
             else:
                 diag.block = block
-                du, a_b = plan.du[block], plan.a_b
+                du = plan.du[block]
         if reason:
             diag.stale, diag.stale_reason = True, reason
             ws.stale_ticks += 1
@@ -182,7 +190,9 @@ class Servo:
         mu_r, mud_r, mudd_r = self.reference.sample(np.array([t]))
         e = task_error(lay, td.mu, mu_r[0])
         edot = td.mudot - mud_r[0]
-        F_s = td.Lambda @ (mudd_r[0] - a_b) + td.Gamma @ mud_r[0] + td.eta_N - self.R @ e - self.K_d @ edot
+        # term for term as the controller forms it, so that the two agree to roundoff
+        F_ff = (mudd_r[:1] - a_b) @ td.Lambda + mud_r[:1] @ td.Gamma.T + td.eta_N
+        F_s = F_ff[0] - self.R @ e - self.K_d @ edot
         tau0 = -self.gains.null_space_damping * (td.M @ td.v)
         tau_cmd = td.J.T @ (F_s + du) + td.N.T @ tau0
         lim = self.limits
@@ -194,7 +204,9 @@ class Servo:
         p = self.passivity
         zz = float(z @ z)
         if self.imposes_passivity and zz > 1e-24:
-            tau, diag.projected, diag.infeasible = self._impose(tau, td.Jbar, JbT, z, c, F_s, td.J.T, td.N.T @ tau0)
+            tau, diag.projected, diag.infeasible = self._impose(
+                tau, tau_cmd, td.Jbar, JbT, z, c, F_s, td.J.T, td.N.T @ tau0
+            )
         F = JbT @ tau
         w = F - c
         wz, ww = float(w @ z), float(w @ w)
@@ -219,6 +231,7 @@ class Servo:
     def _impose(
         self,
         tau: np.ndarray,
+        tau_cmd: np.ndarray,
         Jbar: np.ndarray,
         JbT: np.ndarray,
         z: np.ndarray,
@@ -227,13 +240,14 @@ class Servo:
         JT: np.ndarray,
         tau_null: np.ndarray,
     ) -> tuple[np.ndarray, bool, bool]:
-        """(tau, projected, infeasible): the clipped command moved onto the constraint if it is out."""
+        """(tau, projected, infeasible): if the clipped command ``tau`` is outside the constraint,
+        the point of the limits and the constraint nearest the unclipped ``tau_cmd``."""
         p = self.passivity
         g, scale = self._g(JbT, tau, z, c)
-        if g <= 0.0:
+        if g <= ROUNDOFF_REL * scale:
             return tau, False, False
         lim = self.limits
-        start = tau
+        start = tau_cmd
         current = tau
         cuts = 1 if p.nu_p == 0.0 else p.cuts
         for _ in range(cuts):
@@ -274,13 +288,14 @@ def project_box_halfspace(x: np.ndarray, lim: np.ndarray, a: np.ndarray, b: floa
     Returns (y, feasible); when the intersection is empty, y is the box's point nearest the
     half-space (as lam grows without bound).
     """
-    s_x = np.clip(x / lim, -1.0, 1.0)
+    s_x = x / lim
     a_s = a * lim
-    phi0 = float(a_s @ s_x)
+    s0 = np.clip(s_x, -1.0, 1.0)
+    phi0 = float(a_s @ s0)
     if phi0 <= b:
-        return lim * s_x, True
+        return lim * s0, True
     nz = a_s != 0.0
-    s_inf = s_x.copy()
+    s_inf = s0.copy()
     s_inf[nz] = -np.sign(a_s[nz])
     if float(a_s @ s_inf) > b:
         return lim * s_inf, False
