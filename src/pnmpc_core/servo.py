@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -39,7 +38,7 @@ from .errors import PnmpcError
 from .model import RobotModel, Workspace, task_error
 from .plan import Plan
 from .reference import Reference
-from .settings import check_range, load_settings
+from .settings import check_range
 from .task_space import task_dynamics
 
 #: How far inside the half-space a projection aims, relative to its terms' size: roundoff of
@@ -55,16 +54,13 @@ MAX_PLAN_AGE_MAX_S = 10.0
 
 @dataclass(frozen=True)
 class ServoSettings:
-    """``config/servo.yaml``: max_plan_age_s in [0, 10] s (0: the plan's own horizon, Np Ts)."""
+    """max_plan_age_s in [0, 10] s (0: the plan's own horizon, Np Ts); in the suite, plant_simulator's
+    ``servo_max_plan_age_s``."""
 
     max_plan_age_s: float = 0.0
 
     def __post_init__(self) -> None:
         check_range("max_plan_age_s", self.max_plan_age_s, 0.0, MAX_PLAN_AGE_MAX_S, unit="s")
-
-
-def load_servo_settings(path: str | Path) -> ServoSettings:
-    return load_settings(ServoSettings, path)
 
 
 @dataclass

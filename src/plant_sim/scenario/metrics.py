@@ -3,6 +3,7 @@ offline loop, the start script's recording or a bag)."""
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -107,3 +108,46 @@ def scenario_metrics(arrays: dict[str, np.ndarray], *, controller: str) -> dict[
         m["solve_time_ms"] = _stats_ms(arrays["solve_time_s"])
         m["step_time_ms"] = _stats_ms(arrays["step_time_s"])
     return m
+
+
+class TrackingMeter:
+    """The tracking figures of :func:`scenario_metrics` kept as a run goes, one sample at a time:
+    the RMS position error over t >= STEADY_FROM_S and the settling time, without the arrays (the
+    plant node measures its truth with it in realtime runs, where nothing records every sample)."""
+
+    def __init__(self, threshold: float = SETTLED_BELOW_M, steady_from_s: float = STEADY_FROM_S) -> None:
+        self.threshold = threshold
+        self.steady_from_s = steady_from_s
+        self.samples = 0
+        self._sum_sq = 0.0
+        self._steady = 0
+        self.t_first: float | None = None
+        self._above_next: float | None = None  # the time of the sample after the last one above threshold
+        self._last_above = False
+        self.t_last = 0.0
+
+    def add(self, t: float, err: float) -> None:
+        """One sample: time (s, increasing) and the position error's norm (m)."""
+        if self.t_first is None:
+            self.t_first = t
+        if self._last_above:
+            self._above_next = t
+            self._last_above = False
+        if err >= self.threshold:
+            self._last_above = True
+        if t >= self.steady_from_s - 1e-9:
+            self._sum_sq += err * err
+            self._steady += 1
+        self.samples += 1
+        self.t_last = t
+
+    @property
+    def rms_m(self) -> float | None:
+        return math.sqrt(self._sum_sq / self._steady) if self._steady else None
+
+    @property
+    def settling_time_s(self) -> float | None:
+        """As :func:`settling_time`: None while the newest sample is above the threshold."""
+        if self.t_first is None or self._last_above:
+            return None
+        return self._above_next if self._above_next is not None else self.t_first

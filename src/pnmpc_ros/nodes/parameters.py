@@ -26,6 +26,7 @@ from pnmpc_core.controller import (
 )
 from pnmpc_core.description import default_config_dir, load_robot_description
 from pnmpc_core.errors import PnmpcError
+from pnmpc_core.servo import MAX_PLAN_AGE_MAX_S
 from pnmpc_core.settings import DAY_S, SettingsValueError, bound_text, load_yaml, short_key, show
 
 from ..errors import SuiteError
@@ -164,6 +165,13 @@ COMMON: tuple[Param, ...] = (
         check=_int_range(0, 99),
     ),
     Param(
+        "servo",
+        bool,
+        False,
+        "split mode (realtime only; pnmpc start --servo): the controller publishes plans at its own rate and "
+        "plant_simulator's servo applies F_s(x) + du_plan(t) at every tick (docs/topics.md)",
+    ),
+    Param(
         "max_ahead_samples",
         int,
         50,
@@ -229,6 +237,28 @@ PLANT: tuple[Param, ...] = (
         3,
         "realtime: the plant leaves SAFE after this many on-time valid commands in a row",
         check=_int_range(1, 10_000),
+    ),
+    Param(
+        "servo_variant",
+        str,
+        lambda ctx: _settings(ctx).variant,
+        "split mode: the controller variant the servo serves (pnmpc and pnmpc1 impose eq 15 at every tick)",
+        check=_one_of(*VARIANTS),
+        default_doc="controller_config's variant",
+    ),
+    Param(
+        "servo_max_plan_age_s",
+        float,
+        0.0,
+        "split mode: a plan older than this gives F_s alone (0: the plan's own horizon, Np Ts)",
+        check=_bounded(float, 0.0, MAX_PLAN_AGE_MAX_S, unit="s"),
+    ),
+    Param(
+        "servo_diagnostics_every",
+        int,
+        50,
+        "split mode: the servo's status goes out on /diagnostics every this many samples",
+        check=_int_range(1, 100_000),
     ),
     Param(
         "stall_report_s",

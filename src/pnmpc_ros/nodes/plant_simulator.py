@@ -8,7 +8,9 @@ holds the last valid command when the next one is late.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
+import math
 import time
 from collections import OrderedDict, deque
 from collections.abc import Callable
@@ -22,9 +24,13 @@ from sensor_msgs.msg import JointState
 
 from plant_sim.errors import PlantError
 from plant_sim.plant import Plant, load_plant_settings
+from plant_sim.scenario.metrics import TrackingMeter
 from pnmpc_core.errors import PnmpcError
-from pnmpc_core.model import TaskLayout, mass_matrix
+from pnmpc_core.model import TaskLayout, initial_task_pose, mass_matrix
+from pnmpc_core.plan import Plan
+from pnmpc_core.reference import Reference, make_reference
 from pnmpc_core.safety import safe_damping_torque
+from pnmpc_core.servo import Servo, ServoDiagnostics, ServoSettings
 
 from ..wiring import messages as m
 from ..wiring import topology as topo
@@ -42,6 +48,110 @@ class PlantLoopSettings:
     command_timeout_samples: int = 3  # realtime: this many ticks without a valid command: SAFE
     command_resume_samples: int = 3  # and this many on-time valid commands in a row leave it
     stall_report_s: float = 2.0  # lockstep: report a stall when a sample waits this long
+
+
+#: Plan ages and servo step times kept for the medians and p99s of the servo's status.
+SERVO_WINDOW = 10_000
+
+
+class Tracker:
+    """The truth's tracking figures as the run goes: the tracked end effector against the reference
+    the controller follows (the same config), per published sample."""
+
+    def __init__(self, reference: Reference, arm_index: int, position: slice) -> None:
+        self.reference = reference
+        self.arm_index = arm_index
+        self.position = position
+        self.meter = TrackingMeter()
+
+    def add(self, t: float, ee_positions: np.ndarray) -> None:
+        mu_r, _, _ = self.reference.sample(np.array([t]))
+        self.meter.add(t, float(np.linalg.norm(ee_positions[self.arm_index] - mu_r[0, self.position])))
+
+    def values(self) -> list[tuple[str, object]]:
+        rms, ts = self.meter.rms_m, self.meter.settling_time_s
+        return [
+            ("tracking_rms_m", -1.0 if rms is None else rms),  # -1: no sample at t >= 2 s yet
+            ("settling_time_s", -1.0 if ts is None else ts),  # -1: not settled (yet)
+        ]
+
+
+class ServoLoop:
+    """Split mode's servo inside the plant: the newest plan taken, the input at every tick, and
+    the figures its status reports."""
+
+    def __init__(self, servo: Servo, layout: TaskLayout, Ts_ns: int, now: Callable[[], float]) -> None:
+        self.servo = servo
+        self.ws = servo.create_workspace()
+        self.layout = layout
+        self.Ts_ns = Ts_ns
+        self.now = now
+        self.plan: Plan | None = None
+        self.plans = 0  # plans taken
+        self.first_plan_at: float | None = None
+        self.last_plan_at = 0.0
+        self.ages_ms: deque[float] = deque(maxlen=SERVO_WINDOW)
+        self.step_ms: deque[float] = deque(maxlen=SERVO_WINDOW)
+        self.last_reason = ""
+        self.last_margin = 0.0
+        self.last = ServoDiagnostics()
+
+    def offer(self, plan: Plan, current_ns: int) -> str:
+        """Take a plan if it is newer than the one held; the reason it is not taken, or ''."""
+        ns = m.stamp_ns(plan.t)
+        if ns > current_ns:
+            return "future"
+        if self.plan is not None and ns <= m.stamp_ns(self.plan.t):
+            return "stale"
+        self.plan = plan
+        self.plans += 1
+        t = self.now()
+        if self.first_plan_at is None:
+            self.first_plan_at = t
+        self.last_plan_at = t
+        return ""
+
+    def tick(self, ns: int, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+        t0 = time.perf_counter()
+        out = self.servo.step(self.ws, ns * 1e-9, q, v, self.plan)
+        self.step_ms.append(1e3 * (time.perf_counter() - t0))
+        d = out.diagnostics
+        if not math.isnan(d.plan_age_s):
+            self.ages_ms.append(1e3 * d.plan_age_s)
+        if d.stale:
+            self.last_reason = d.stale_reason
+        self.last_margin = d.passivity_margin
+        self.last = d
+        return out.tau
+
+    def plan_rate_hz(self) -> float:
+        if self.first_plan_at is None or self.plans < 2 or self.last_plan_at <= self.first_plan_at:
+            return 0.0
+        return (self.plans - 1) / (self.last_plan_at - self.first_plan_at)
+
+    def values(self) -> list[tuple[str, object]]:
+        ages = np.asarray(self.ages_ms) if self.ages_ms else np.full(1, np.nan)
+        steps = np.asarray(self.step_ms) if self.step_ms else np.zeros(1)
+        ws = self.ws
+        return [
+            ("plan_age_ms", float(ages[-1])),
+            ("plan_age_median_ms", float(np.median(ages))),
+            ("plan_age_p99_ms", float(np.percentile(ages, 99))),
+            ("plan_age_max_ms", float(ages.max())),
+            ("plans", self.plans),
+            ("plan_rate_hz", self.plan_rate_hz()),
+            ("servo_ticks", ws.ticks),
+            ("servo_projections", ws.projections),
+            ("servo_fallbacks", ws.stale_ticks),  # ticks on F_s alone: no plan within its horizon
+            ("servo_infeasible", ws.infeasible_ticks),
+            ("servo_saturated", ws.saturated_ticks),
+            ("last_fallback_reason", self.last_reason),
+            *((f"servo_fallbacks {r}", c) for r, c in sorted(ws.counts_by_reason.items())),
+            ("passivity_margin", self.last_margin),
+            ("constraint_imposed", self.servo.imposes_passivity),
+            ("servo_step_median_ms", float(np.median(steps))),
+            ("servo_step_p99_ms", float(np.percentile(steps, 99))),
+        ]
 
 
 class PlantLogic(SampleLogic):
@@ -64,6 +174,9 @@ class PlantLogic(SampleLogic):
         now: Callable[[], float] = time.monotonic,
         log: Logger | None = None,
         inertia: Callable[[np.ndarray], np.ndarray] | None = None,
+        servo: Servo | None = None,
+        servo_diagnostics_every: int = 50,
+        tracker: Tracker | None = None,
     ) -> None:
         super().__init__(layout, mode, m.stamp_ns(Ts))
         self.plant = plant
@@ -107,6 +220,16 @@ class PlantLogic(SampleLogic):
         self._ahead = False  # realtime: the next sample is integrated, waiting for its tick
         self._ahead_msgs: list[tuple[Publisher, Any]] = []  # and its messages, built
         self._next_tick = 0.0  # realtime: monotonic time of the next tick, once started
+        self.tracker = tracker
+        # Split mode: the servo makes the command at every tick from the newest plan.
+        self.servo: ServoLoop | None = None
+        if servo is not None:
+            if mode != "realtime":
+                raise PnmpcError("servo: split mode runs in realtime mode only (--mode realtime --servo)")
+            self.servo = ServoLoop(servo, layout, self.Ts_ns, now)
+            self.servo_every = servo_diagnostics_every
+            self.p_servo_cmd = pub(topo.SERVO_COMMAND)
+            self.p_servo_diag = pub(topo.SERVO_DIAGNOSTICS)
 
     @property
     def ns(self) -> int:
@@ -114,7 +237,17 @@ class PlantLogic(SampleLogic):
         return self.k * self.Ts_ns
 
     def handlers(self) -> list[tuple[topo.Topic, Callable[[Any], None]]]:
+        if self.servo is not None:
+            return [(topo.PLAN, self.guarded(topo.PLAN, self.on_plan))]
         return [(topo.COMMAND, self.on_command)]
+
+    def on_plan(self, msg: Any) -> None:
+        """Split mode: a plan is checked whole on arrival and taken if it is the newest."""
+        assert self.servo is not None
+        plan = m.parse_plan(self.layout, msg, self.Ts_ns)
+        reason = self.servo.offer(plan, self.ns)
+        if reason:
+            self.rejections.refuse(topo.PLAN.name, reason, f"a plan for {plan.t:.4f} s at {self.ns * 1e-9:.4f} s")
 
     def on_command(self, msg: JointState) -> None:
         """Every arrival is kept to be validated and counted; then the loop moves if it can.
@@ -134,6 +267,8 @@ class PlantLogic(SampleLogic):
         ns = self.ns
         meas = self.plant.measure()
         q, v = meas.q(), meas.v()
+        if self.tracker is not None and (self.tracker.meter.samples == 0 or ns * 1e-9 > self.tracker.meter.t_last):
+            self.tracker.add(ns * 1e-9, meas.ee_position)
         msgs: list[tuple[Publisher, Any]] = [
             (self.p_js, m.joint_state_msg(self.layout, ns, q[7:], v[6:], self.plant.applied_tau[6:])),
             (self.p_odom, m.odom_msg(ns, q[:7], v[:6])),
@@ -320,6 +455,9 @@ class PlantLogic(SampleLogic):
 
     def _tick(self, tick: float) -> None:
         """Realtime: at every tick of the wall clock, publish the next sample, whatever arrived."""
+        if self.servo is not None:
+            self._servo_tick(tick)
+            return
         if not self._started():
             return
         if self._ahead:  # this sample's command came in time, and was integrated at once
@@ -336,6 +474,40 @@ class PlantLogic(SampleLogic):
         self._watch(on_time)
         if self._advance():
             self._publish_sample(tick)
+
+    def _servo_tick(self, tick: float) -> None:
+        """Split mode: publish the sample integrated at the last tick, then (no DDS between) the
+        servo's input at its state, and integrate the next sample under it."""
+        assert self.servo is not None
+        if self._sent_at < 0:
+            if not self.ready():
+                return
+            self._publish_sample(tick)  # sample 0
+        elif self._ahead:
+            self._ahead = False
+            self._publish_sample(tick, self._ahead_msgs)
+        else:
+            self._resend_final()
+            return
+        if self.done:
+            return
+        meas = self.plant.measure()
+        self.tau = self.servo.tick(self.ns, meas.q(), meas.v())
+        self.p_servo_cmd.publish(m.command_msg(self.layout, self.ns, self.tau))
+        if self.k % self.servo_every == 0:
+            self.publish_servo_status()
+        if self._advance():
+            self._ahead = True
+            self._ahead_msgs = self._sample_msgs()
+
+    def publish_servo_status(self) -> None:
+        """/diagnostics, status plant_simulator/servo: plan age, projections, fallbacks."""
+        assert self.servo is not None
+        d = self.servo.last
+        level = 1 if d.stale else 0
+        message = f"F_s alone: {d.stale_reason}" if d.stale else "plan applied"
+        vals = [("t", self.ns * 1e-9), *self.servo.values(), ("overruns", self.counts["overruns"])]
+        self.p_servo_diag.publish(m.diagnostics_msg(self.ns, f"{topo.PLANT}/servo", level, message, vals))
 
     def _watch(self, on_time: bool) -> None:
         """The realtime watchdog: into SAFE after command_timeout_samples ticks without a valid
@@ -373,6 +545,8 @@ class PlantLogic(SampleLogic):
             ("mode", self.mode),
             ("safe", self.safe),
             ("stalled", self.stalled),
+            *(self.tracker.values() if self.tracker is not None else []),
+            *(self.servo.values() if self.servo is not None else []),
             *self.rejections.values(),
         ]
         message = "SAFE" if self.safe else "stalled" if self.stalled else "commands"
@@ -399,6 +573,18 @@ class PlantSimulator(SuiteNode):
             p["stall_report_s"],
         )
         ws = self.model.create_workspace()
+        cs = self.ctl_settings
+        reference = make_reference(cs.reference, self.layout, initial_task_pose(self.model))
+        arm = self.layout.arm_index(cs.reference.arm)
+        tracker = Tracker(reference, arm, self.layout.ee_position_slice(arm))
+        servo = None
+        if p["servo"]:
+            servo = Servo(
+                self.model,
+                dataclasses.replace(cs, variant=p["servo_variant"]),
+                reference,
+                ServoSettings(max_plan_age_s=p["servo_max_plan_age_s"]),
+            )
         self.plant_logic = PlantLogic(
             self.layout,
             plant,
@@ -409,6 +595,9 @@ class PlantSimulator(SuiteNode):
             ready=self._readers_there,
             log=self.get_logger(),
             inertia=lambda q: mass_matrix(self.model, ws, q),
+            servo=servo,
+            servo_diagnostics_every=p["servo_diagnostics_every"],
+            tracker=tracker,
         )
         self.wire(self.plant_logic)
         if self.mode == "lockstep":

@@ -29,7 +29,7 @@ from pnmpc_core.controller import (
 )
 from pnmpc_core.errors import PnmpcError
 from pnmpc_core.model import RobotModel, initial_task_pose, mass_matrix
-from pnmpc_core.reference import make_reference
+from pnmpc_core.reference import Reference, make_reference
 from pnmpc_core.safety import safe_damping_torque
 
 from ..wiring import messages as m
@@ -93,6 +93,20 @@ def controller_settings(
     return settings, weights, gains
 
 
+SPLIT_GAINS = (
+    "gains: in split mode (servo) F_s is evaluated by plant_simulator's servo with controller_config's gains; "
+    "change them there and restart"
+)
+
+
+def check_split_mode(mode: str, gains: GainSettings, config_gains: GainSettings) -> None:
+    """Split mode runs in realtime, with the gains the servo has too (controller_config's)."""
+    if mode != "realtime":
+        raise ParameterError("parameter servo: split mode runs in realtime mode only (mode:=realtime)")
+    if gains != config_gains:
+        raise ParameterError(f"parameter gains.*: {SPLIT_GAINS}")
+
+
 class ControllerLogic(StateLogic):
     """The PNMPC on the suite's samples.
 
@@ -102,12 +116,14 @@ class ControllerLogic(StateLogic):
     window the sample is skipped (``reference_short``) and the plant holds its command.
     """
 
-    def __init__(self, model: RobotModel, settings: ControllerSettings, mode: str, pub: PublisherFactory) -> None:
+    def __init__(
+        self, model: RobotModel, settings: ControllerSettings, mode: str, pub: PublisherFactory, *, servo: bool = False
+    ) -> None:
         super().__init__(model.layout, mode, m.stamp_ns(settings.sample_time_s))
+        self.servo = servo  # split mode: a plan per answered sample instead of a command
         self.settings = settings
-        self.controller = PnmpcController(
-            model, settings, make_reference(settings.reference, self.layout, initial_task_pose(model))
-        )
+        self.config_reference = make_reference(settings.reference, self.layout, initial_task_pose(model))
+        self.controller = PnmpcController(model, settings, self.config_reference)
         self.ym_store, self.ref_store = StampedStore(), StampedStore()
         self._windows: OrderedDict[int, SampledReference] = OrderedDict()  # parsed once, by start stamp
         self.fallbacks = 0
@@ -116,17 +132,21 @@ class ControllerLogic(StateLogic):
         self.safe_commands = 0  # samples answered with the safe command (the controller failed)
         self._safe_ws = model.create_workspace()
         self.last_safe_reason = ""
-        self.p_cmd = pub(topo.COMMAND)
+        self.p_cmd = pub(topo.PLAN if servo else topo.COMMAND)
         self.p_diag = pub(topo.DIAGNOSTICS)
+        self.plans = 0
         self._new_weights: WeightSettings | None = None
         self._new_gains: GainSettings | None = None
         self._pos = self.layout.ee_position_slice(self.layout.arm_index(settings.reference.arm))
 
     def handlers(self) -> list[tuple[topo.Topic, Callable[[Any], None]]]:
         lay = self.layout
+        ym = (topo.MODEL_OUTPUT, self.stored(topo.MODEL_OUTPUT, self.ym_store, partial(m.parse_task_vector, lay)))
+        if self.servo:  # split mode: mu_r from controller_config, as the servo takes it (no window to wait for)
+            return [*super().handlers(), ym]
         return [
             *super().handlers(),
-            (topo.MODEL_OUTPUT, self.stored(topo.MODEL_OUTPUT, self.ym_store, partial(m.parse_task_vector, lay))),
+            ym,
             (topo.REFERENCE_TOPIC, self.guarded(topo.REFERENCE_TOPIC, self._take_reference)),
         ]
 
@@ -139,13 +159,17 @@ class ControllerLogic(StateLogic):
             self.ref_store.put(msg, arrays, ns)
             self.step()
 
-    def reference_for(self, ns: int) -> SampledReference | None:
-        """The newest window that holds this sample's whole horizon, or None.
+    def reference_for(self, ns: int) -> Reference | None:
+        """The newest window that holds this sample's whole horizon, or None (in split mode,
+        controller_config's reference itself, which the servo evaluates at every tick: the two
+        must agree).
 
         The newest window stamped at or before the sample is the only candidate: every window
         has the same length, so an older one ends earlier. Newest means by stamp, not by
         arrival (a replay may deliver windows out of order).
         """
+        if self.servo:
+            return self.config_reference
         start = max((s for s in self.ref_store.stamps_newest_first() if s <= ns), default=None)
         if start is None:
             return None
@@ -199,8 +223,14 @@ class ControllerLogic(StateLogic):
         if out is None or unsafe:
             self._send_safe(ns, q, v, unsafe)
             return
-        # The command first, on its own: the plant is waiting for it, nobody is for the diagnostics.
-        cmd = m.command_msg(self.layout, ns, out.tau)
+        # The command (split mode: the plan) first, on its own: the plant is waiting for it, nobody
+        # is for the diagnostics.
+        if self.servo:
+            assert out.plan is not None
+            cmd: Any = m.plan_msg(self.layout, out.plan)
+            self.plans += 1
+        else:
+            cmd = m.command_msg(self.layout, ns, out.tau)
         self.p_cmd.publish(cmd)
         dg = out.diagnostics
         self.fallbacks += bool(dg.fallback)
@@ -222,6 +252,7 @@ class ControllerLogic(StateLogic):
             ("reference_short", self.reference_short),
             ("variant", self.settings.variant),
             ("safe_commands", self.safe_commands),
+            *([("plans", self.plans)] if self.servo else []),
             ("rejected", self.rejections.total),
             *self.rejections.values(),
         ]
@@ -237,6 +268,15 @@ class ControllerLogic(StateLogic):
     def _send_safe(self, ns: int, q: np.ndarray, v: np.ndarray, reason: str) -> None:
         """The safe command (rate damping within the limits) for a sample the controller could
         not answer, flagged in /diagnostics at level ERROR."""
+        if self.servo:  # no command to send: the servo's plan goes stale and it applies F_s alone
+            text = f"sample {ns * 1e-9:.4f} s: {reason}; no plan sent"  # rclpy's logger takes no arguments
+            self.rejections.log.error(text)
+            vals0: list[tuple[str, object]] = [("fallback", True), ("fallback_reason", reason), ("plans", self.plans)]
+            diag0 = m.diagnostics_msg(ns, topo.CONTROLLER, 2, "no plan", vals0)
+            self.p_diag.publish(diag0)
+            self._outputs = [(self.p_diag, diag0)]
+            self.done_ns = ns
+            return
         model = self.controller.model
         try:
             M = mass_matrix(model, self._safe_ws, q)
@@ -272,7 +312,10 @@ class ControllerNode(SuiteNode):
         super().__init__(topo.CONTROLLER)
         settings, _, _ = controller_settings(self.ctl_settings, self.params, self.mode)
         self.settings = settings
-        self.controller_logic = ControllerLogic(self.model, settings, self.mode, self.pub)
+        self.servo: bool = self.params["servo"]
+        if self.servo:
+            check_split_mode(self.mode, settings.gains, self.ctl_settings.gains)
+        self.controller_logic = ControllerLogic(self.model, settings, self.mode, self.pub, servo=self.servo)
         self.add_on_set_parameters_callback(self._on_parameters)
         self.wire(self.controller_logic)
         self.start_stepping()
@@ -282,6 +325,8 @@ class ControllerNode(SuiteNode):
         new = {p.name: p.value for p in params}
         if not any(n in new for n in self.RUNTIME):
             return SetParametersResult(successful=True)
+        if self.servo and any(p.name in new for p in CONTROLLER_GAINS):
+            return SetParametersResult(successful=False, reason=SPLIT_GAINS)
         try:
             w, g = weights_and_gains(lambda name: new[name] if name in new else self.get_parameter(name).value)
             self.controller_logic.controller.gain_matrices(g)  # the passivity settings must still admit F_s

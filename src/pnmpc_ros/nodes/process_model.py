@@ -26,8 +26,9 @@ from .base import HISTORY, PublisherFactory, StampedStore, StateLogic, SuiteNode
 class ProcessModelLogic(StateLogic):
     """The nominal model driven by the plant's input: y_m a sample ahead, and d."""
 
-    def __init__(self, model: RobotModel, Ts: float, mode: str, pub: PublisherFactory) -> None:
+    def __init__(self, model: RobotModel, Ts: float, mode: str, pub: PublisherFactory, *, servo: bool = False) -> None:
         super().__init__(model.layout, mode, m.stamp_ns(Ts))
+        self.servo = servo
         self.model = model
         self.cmd = StampedStore()
         self.p_out = pub(topo.MODEL_OUTPUT)
@@ -38,8 +39,9 @@ class ProcessModelLogic(StateLogic):
         self.tau = np.zeros(self.layout.n_v)  # the last valid command
 
     def handlers(self) -> list[tuple[topo.Topic, Callable[[Any], None]]]:
-        take = self.stored(topo.COMMAND, self.cmd, partial(m.parse_command, self.layout))
-        return [*super().handlers(), (topo.COMMAND, take)]
+        topic = topo.SERVO_COMMAND if self.servo else topo.COMMAND  # split mode: what the servo applied
+        take = self.stored(topic, self.cmd, partial(m.parse_command, self.layout))
+        return [*super().handlers(), (topic, take)]
 
     def step(self) -> None:
         self._predict()
@@ -107,5 +109,5 @@ class ProcessModelNode(SuiteNode):
 
     def __init__(self) -> None:
         super().__init__(topo.PROCESS)
-        self.wire(ProcessModelLogic(self.model, self.Ts, self.mode, self.pub))
+        self.wire(ProcessModelLogic(self.model, self.Ts, self.mode, self.pub, servo=self.params["servo"]))
         self.start_stepping()

@@ -39,6 +39,12 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
     ap.add_argument("--duration", type=non_negative_float, default=10.0, help="simulated seconds; 0 runs until Ctrl-C")
     ap.add_argument("--controller", choices=VARIANTS, default=None, help="override the params file's variant")
+    ap.add_argument(
+        "--servo",
+        action="store_true",
+        help="split mode (realtime only): the controller publishes plans at its own rate and the plant's servo "
+        "applies them at every tick (docs/topics.md)",
+    )
     add_dds_options(ap)
     ap.add_argument(
         "--nodes",
@@ -103,6 +109,10 @@ def _node_command(name: str, args: argparse.Namespace) -> list[str]:
             cmd += ["-p", f"{PLANT}:wait_for_clock_node:={topo.REFERENCE}"]
     if name == topo.CONTROLLER and args.controller:
         cmd += ["-p", f"{topo.CONTROLLER}:variant:={args.controller}"]
+    if args.servo:
+        cmd += ["-p", f"{name}:servo:=true"]
+        if name == PLANT and args.controller:  # the servo imposes eq 15 for the variants that do
+            cmd += ["-p", f"{PLANT}:servo_variant:={args.controller}"]
     return cmd
 
 
@@ -194,6 +204,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     params_file = Path(args.params_file)
     if not params_file.is_file():
         print(f"pnmpc start: error: --params-file {args.params_file}: no such file", file=sys.stderr)
+        return 2
+    if args.servo and (args.mode != "realtime" or args.out):
+        print("pnmpc start: error: --servo: split mode runs with --mode realtime, without --out", file=sys.stderr)
         return 2
     out = None
     run_model = None  # the robot the recorded run (--out) is read with

@@ -43,6 +43,30 @@ def render_topics() -> str:
         )
     lines += [
         "",
+        "## Split mode (`pnmpc start --mode realtime --servo`)",
+        "",
+        "The MPC/MRT split of OCS2. The controller solves at its own rate, as fast as it can (each",
+        "time on the newest sample), and publishes its plan instead of a command. The servo",
+        "(`pnmpc_core.servo`) runs inside `plant_simulator`, at every tick: F_s(x) + du_plan(t) at the",
+        "measured state, clipped to the actuator limits and projected onto the passivity constraint",
+        "(eq 15), so that no DDS hop lies between a sample and its actuation and the constraint holds at",
+        "the loop rate. A plan older than its horizon gives F_s alone, counted. The process model takes",
+        "the servo's torque from `/servo/command`. The servo needs mu_r at every tick, so it evaluates",
+        "controller_config's reference itself, and the controller takes the same one rather than the",
+        "windows of `/reference/trajectory` (which still go out, for everyone else): the two agree, and",
+        "a window late on a loaded machine cannot leave the controller without a plan. These topics",
+        "replace `/pnmpc/command`:",
+        "",
+        "| topic | type | publisher | subscribers | rate | QoS | content |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for t in topo.SPLIT_TOPICS:
+        subs = ", ".join(f"`{s}`" for s in t.subscribers) or "(users, recorder)"
+        lines.append(
+            f"| `{t.name}` | `{t.type}` | `{t.publisher}` | {subs} | {t.rate} | {t.qos_name} | {t.description} |"
+        )
+    lines += [
+        "",
         "## The loop",
         "",
         "```",

@@ -9,6 +9,8 @@ from __future__ import annotations
 import math
 from array import array
 from collections.abc import Sequence
+from itertools import pairwise
+from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -20,6 +22,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from pnmpc_core.model import TaskLayout
+from pnmpc_core.plan import Plan
 
 from ..errors import SuiteError
 from .topology import BASE_COMMAND_NAMES, BASE_FRAME, WORLD_FRAME
@@ -292,6 +295,62 @@ def parse_reference(
         if reference_stamps(msg) != [t0 + k * dt_ns for k in range(n)]:
             raise MessageError(f"reference points are not one every {dt_ns * 1e-6:g} ms from the stamp")
     return mu, mud, mudd
+
+
+# ---- plans (split mode) ---------------------------------------------------------------------------
+
+#: A plan with more input blocks than this is refused (the controller uses a few).
+MAX_PLAN_BLOCKS = 200
+
+
+def _duration_ns(d: Any) -> int:
+    return int(d.sec) * 1_000_000_000 + int(d.nanosec)
+
+
+def plan_msg(layout: TaskLayout, plan: Plan) -> JointTrajectory:
+    """A plan as a trajectory: one point per block at its first node (effort du, accelerations a_b),
+    and an empty last point at the horizon's end, so that the message states its own blocks."""
+    msg = JointTrajectory()
+    msg.header.stamp = to_stamp(stamp_ns(plan.t))
+    msg.header.frame_id = WORLD_FRAME
+    msg.joint_names = task_names(layout)
+    Ts_ns = stamp_ns(plan.sample_time_s)
+    starts = np.concatenate([[0], np.cumsum(plan.blocking)])
+    for b, j in enumerate(starts):
+        pt = JointTrajectoryPoint()
+        if b < len(plan.blocking):
+            pt.effort = _f64(plan.du[b])
+            pt.accelerations = _f64(plan.a_b)
+        d = int(j) * Ts_ns
+        pt.time_from_start.sec, pt.time_from_start.nanosec = d // 1_000_000_000, d % 1_000_000_000
+        msg.points.append(pt)
+    return msg
+
+
+def parse_plan(layout: TaskLayout, msg: JointTrajectory, Ts_ns: int) -> Plan:
+    """The plan a message carries; MessageError for the wrong coordinates, block times that are
+    not increasing whole samples from 0, wrong sizes, a bias that changes between blocks, or
+    values that are not finite."""
+    if list(msg.joint_names) != task_names(layout):
+        raise MessageError("plan coordinates do not match this robot")
+    n = len(msg.points)
+    if not 2 <= n <= MAX_PLAN_BLOCKS + 1:
+        raise MessageError(f"plan has {n} points (2 to {MAX_PLAN_BLOCKS + 1}: the blocks and the horizon's end)")
+    times = [_duration_ns(p.time_from_start) for p in msg.points]
+    if times[0] != 0 or any(t % Ts_ns for t in times) or any(b <= a for a, b in pairwise(times)):
+        raise MessageError(f"plan points must start at 0 and increase by whole samples of {Ts_ns * 1e-6:g} ms")
+    blocks, last = msg.points[:-1], msg.points[-1]
+    nt = layout.n_task
+    if any(len(p.effort) != nt or len(p.accelerations) != nt for p in blocks) or len(last.effort):
+        raise MessageError(f"plan blocks must carry {nt} efforts and {nt} accelerations, the last point none")
+    du = np.array([p.effort for p in blocks], dtype=float)
+    a_b = np.array([p.accelerations for p in blocks], dtype=float)
+    if not (np.all(np.isfinite(du)) and np.all(np.isfinite(a_b))):
+        raise MessageError("plan is not finite")
+    if np.any(a_b != a_b[0]):
+        raise MessageError("plan bias a_b differs between blocks")
+    blocking = tuple((b - a) // Ts_ns for a, b in pairwise(times))
+    return Plan(t=from_stamp(msg.header.stamp) * 1e-9, sample_time_s=Ts_ns * 1e-9, blocking=blocking, du=du, a_b=a_b[0])
 
 
 # ---- diagnostics ----------------------------------------------------------------------------------

@@ -48,6 +48,7 @@ class Topic:
             id(RELIABLE): "reliable, keep last 100",
             id(LATCHED): "reliable, transient local, keep last 1",
             id(CLOCK): "best effort, keep last 1",
+            id(LATEST): "best effort, keep last 1",
         }[id(self.qos)]
         if self.qos_for("realtime") is not self.qos:
             name += " (realtime mode: best effort, keep last 1)"
@@ -225,8 +226,51 @@ STATIC_TOPICS: tuple[Topic, ...] = (
 )
 
 
-def all_topics(arm_names: tuple[str, ...] = ("left", "right")) -> tuple[Topic, ...]:
-    return STATIC_TOPICS + tuple(ee_pose_topic(a) for a in arm_names)
+# ---- split mode (pnmpc start --mode realtime --servo) -------------------------------------------
+# The controller publishes plans at its own rate instead of a command per sample; the servo in
+# plant_simulator applies F_s(x) + du_plan(t) at every tick (pnmpc_core.servo), so no DDS hop is
+# on the way from a sample to its actuation.
+
+PLAN_RATE = "split mode: as fast as the controller solves (the newest sample each time)"
+PLAN = Topic(
+    "/pnmpc/plan",
+    "trajectory_msgs/msg/JointTrajectory",
+    CONTROLLER,
+    PLAN_RATE,
+    LATEST,
+    "PNMPC plan, stamped with the sample it was solved at: per task coordinate, one point per input block at "
+    "the block's first node (time_from_start), effort = du of the block, accelerations = the bias a_b of F_s; "
+    "a last point, empty, at the horizon's end",
+    subscribers=(PLANT,),
+)
+SERVO_COMMAND = Topic(
+    "/servo/command",
+    "sensor_msgs/msg/JointState",
+    PLANT,
+    SAMPLE,
+    RELIABLE,
+    "split mode: the torque the servo applied at the sample (as /pnmpc/command), for the process model",
+    subscribers=(PROCESS,),
+)
+SERVO_DIAGNOSTICS_RATE = "split mode: every servo_diagnostics_every samples (10 Hz at 500 Hz)"
+SERVO_DIAGNOSTICS = Topic(
+    "/diagnostics",
+    "diagnostic_msgs/msg/DiagnosticArray",
+    PLANT,
+    SERVO_DIAGNOSTICS_RATE,
+    RELIABLE,
+    "split mode, status `plant_simulator/servo`: plan age (last, median, p99), plans taken and their rate, "
+    "the servo's projections onto eq 15, fallbacks to F_s (stale plan) and their reasons, its step time",
+)
+#: The topics that split mode adds; /pnmpc/command is not published in it.
+SPLIT_TOPICS: tuple[Topic, ...] = (PLAN, SERVO_COMMAND, SERVO_DIAGNOSTICS)
+
+
+def all_topics(arm_names: tuple[str, ...] = ("left", "right"), *, split: bool = False) -> tuple[Topic, ...]:
+    """Every topic of a run: full-rate mode's, or split mode's (``split``: the plan, the servo's
+    command and diagnostics instead of /pnmpc/command)."""
+    static = STATIC_TOPICS if not split else tuple(t for t in STATIC_TOPICS if t is not COMMAND) + SPLIT_TOPICS
+    return static + tuple(ee_pose_topic(a) for a in arm_names)
 
 
 WORLD_FRAME = "world"
