@@ -50,6 +50,8 @@ class PlantLoopSettings:
     stall_report_s: float = 2.0  # lockstep: report a stall when a sample waits this long
 
 
+#: The plant's housekeeping period (s, wall clock): its node's timer, and split mode's ticks.
+HOUSEKEEPING_S = 1.0
 #: Plan ages and servo step times kept for the medians and p99s of the servo's status.
 SERVO_WINDOW = 10_000
 
@@ -221,6 +223,7 @@ class PlantLogic(SampleLogic):
         self._ahead_msgs: list[tuple[Publisher, Any]] = []  # and its messages, built
         self._next_tick = 0.0  # realtime: monotonic time of the next tick, once started
         self.tracker = tracker
+        self._housekept_at = -math.inf
         # Split mode: the servo makes the command at every tick from the newest plan.
         self.servo: ServoLoop | None = None
         if servo is not None:
@@ -496,9 +499,19 @@ class PlantLogic(SampleLogic):
         self.p_servo_cmd.publish(m.command_msg(self.layout, self.ns, self.tau))
         if self.k % self.servo_every == 0:
             self.publish_servo_status()
+        now = self.now()
+        if now - self._housekept_at >= HOUSEKEEPING_S:  # a loop this busy may starve the node's timer
+            self.housekeeping()
         if self._advance():
             self._ahead = True
             self._ahead_msgs = self._sample_msgs()
+        if self.finished():  # the run's figures, at its end
+            self.publish_servo_status()
+            self.housekeeping()
+
+    def finished(self) -> bool:
+        """The run has reached its end (or the plant diverged)."""
+        return self.done
 
     def publish_servo_status(self) -> None:
         """/diagnostics, status plant_simulator/servo: plan age, projections, fallbacks."""
@@ -531,6 +544,7 @@ class PlantLogic(SampleLogic):
 
     def housekeeping(self) -> None:
         """/plant/diagnostics: commands received, rejected (and why), late; steps; latency."""
+        self._housekept_at = self.now()
         level = 2 if self.safe else 1 if (self.counts["rejected"] or self.stalled) else 0
         lat = np.asarray(self.latencies_ms) if self.latencies_ms else np.zeros(1)
         vals = [
@@ -602,7 +616,7 @@ class PlantSimulator(SuiteNode):
         self.wire(self.plant_logic)
         if self.mode == "lockstep":
             self.start_stepping()
-        self.create_timer(1.0, self.plant_logic.housekeeping, clock=self.wall)
+        self.create_timer(HOUSEKEEPING_S, self.plant_logic.housekeeping, clock=self.wall)
 
     def _readers_there(self) -> bool:
         """Every reader the start script asked for is subscribed: nobody misses the first sample."""

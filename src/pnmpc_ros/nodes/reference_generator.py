@@ -41,7 +41,6 @@ class ReferenceLogic(SampleLogic):
         self.next_start = 0  # stamp of the next window to send
         self.last_clock = -1
         self.gap = 0  # the widest interval between two /clock messages so far
-        self._refused_future = -1  # the last /clock refused as too far ahead (-1: the last was taken)
         self._sent: OrderedDict[int, JointTrajectory] = OrderedDict()  # the last windows, by start
 
     def handlers(self) -> list[tuple[topo.Topic, Callable[[Any], None]]]:
@@ -49,28 +48,16 @@ class ReferenceLogic(SampleLogic):
 
     def on_clock(self, msg: Clock) -> None:
         """Windows up to a block ahead of /clock. A negative stamp, or one further ahead of the
-        last than ``max_ahead_samples`` (unless the next one agrees with it), is refused: nothing
-        a /clock holds makes this node do more than a block's worth of windows at once."""
+        last than ``max_ahead_samples``, is refused: nothing a /clock holds makes this node do
+        more than a block's worth of windows at once."""
         ns = m.from_stamp(msg.clock)
         if ns < 0:
             self.rejections.refuse(topo.CLOCK_TOPIC.name, "malformed", f"negative stamp {ns} ns")
             return
-        jumped = False
         if self.last_clock >= 0 and ns > self.last_clock + self.max_ahead_ns:
-            # Two in a row that agree (the second after the first, within max_ahead_samples of
-            # it) are time that really moved on: /clock is best effort, and a node starved for a
-            # while loses some. Refusing every later one would leave the controller without a
-            # window for the rest of the run.
-            prev = self._refused_future
-            self._refused_future = ns
-            if not (prev >= 0 and prev < ns <= prev + self.max_ahead_ns):
-                detail = (
-                    f"{ns * 1e-9:.4f} s, more than {self.max_ahead_ns * 1e-9:g} s after {self.last_clock * 1e-9:.4f} s"
-                )
-                self.rejections.refuse(topo.CLOCK_TOPIC.name, "future", detail)
-                return
-            jumped = True
-        self._refused_future = -1
+            detail = f"{ns * 1e-9:.4f} s, more than {self.max_ahead_ns * 1e-9:g} s after {self.last_clock * 1e-9:.4f} s"
+            self.rejections.refuse(topo.CLOCK_TOPIC.name, "future", detail)
+            return
         if ns < self.last_clock:
             # Time does not go back: a stale /clock is refused. (A bag replayed with --loop restarts
             # its time: restart the reference generator with it.)
@@ -84,7 +71,7 @@ class ReferenceLogic(SampleLogic):
             if start in self._sent:
                 self.p_ref.publish(self._sent[start])
             return
-        if self.last_clock >= 0 and not jumped:
+        if self.last_clock >= 0:
             self.gap = max(self.gap, ns - self.last_clock)  # bounded by max_ahead_samples, above
         self.last_clock = ns
         self.step()

@@ -1,0 +1,240 @@
+"""Split mode (``pnmpc start --mode realtime --servo``): the plan over a standard message, the
+plant's servo tick, the controller's plans, the start script's option; and one realtime run over
+real DDS whose /diagnostics carry the plan's age."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from conftest import CONFIG, Procs, domain, ros_env
+from plant_sim.plant import Plant, load_plant_settings
+from pnmpc_core.controller import ControllerSettings, GainSettings, load_controller_settings
+from pnmpc_core.errors import PnmpcError
+from pnmpc_core.model import RobotModel, initial_task_pose
+from pnmpc_core.plan import Plan
+from pnmpc_core.reference import make_reference
+from pnmpc_core.servo import Servo
+from pnmpc_ros.nodes.parameters import CONTROLLER, ParameterError
+from pnmpc_ros.nodes.plant_simulator import PlantLogic, PlantLoopSettings
+from pnmpc_ros.nodes.pnmpc_controller import ControllerLogic, check_split_mode, controller_settings
+from pnmpc_ros.start.script import _node_command, build_parser
+from pnmpc_ros.start.script import main as start_main
+from pnmpc_ros.wiring import messages as m
+from pnmpc_ros.wiring import topology as topo
+
+TS = 0.002
+TS_NS = 2_000_000
+PNMPC = shutil.which("pnmpc") or str(Path(sys.executable).with_name("pnmpc"))
+LISTENER = Path(__file__).parent / "helpers" / "diag_listener.py"
+
+
+class Sent:
+    """A PublisherFactory that keeps what each topic was sent."""
+
+    def __init__(self) -> None:
+        self.sent: dict[str, list[Any]] = {}
+
+    def __call__(self, topic: topo.Topic) -> Any:
+        box = self.sent.setdefault(topic.name, [])
+
+        class _Pub:
+            def publish(self, msg: Any) -> None:
+                box.append(msg)
+
+        return _Pub()
+
+
+class Clockwork:
+    def __init__(self) -> None:
+        self.t = 100.0
+
+    def __call__(self) -> float:
+        return self.t
+
+
+@pytest.fixture(scope="module")
+def settings() -> ControllerSettings:
+    return load_controller_settings(CONFIG / "controller.yaml")
+
+
+def _servo(model: RobotModel, settings: ControllerSettings) -> Servo:
+    return Servo(model, settings, make_reference(settings.reference, model.layout, initial_task_pose(model)))
+
+
+def _plant_logic(model: RobotModel, settings: ControllerSettings, pub: Sent, clock: Clockwork) -> PlantLogic:
+    plant = Plant(model.description, load_plant_settings(CONFIG / "plant.yaml"), joint_order=model.layout.joint_names)
+    plant.reset(*model.initial_state())
+    return PlantLogic(
+        model.layout,
+        plant,
+        TS,
+        "realtime",
+        PlantLoopSettings(duration_s=1.0),
+        pub,
+        now=clock,
+        servo=_servo(model, settings),
+        servo_diagnostics_every=5,
+    )
+
+
+def test_plan_message_round_trips_and_states_its_blocks(model: RobotModel) -> None:
+    rng = np.random.default_rng(1)
+    n = model.layout.n_task
+    plan = Plan(t=0.124, sample_time_s=TS, blocking=(1, 3, 6), du=rng.normal(size=(3, n)), a_b=rng.normal(size=n))
+    msg = m.plan_msg(model.layout, plan)
+    assert [m.from_stamp(msg.header.stamp)] == [124_000_000]
+    assert [p.time_from_start.nanosec for p in msg.points] == [0, 2_000_000, 8_000_000, 20_000_000]
+    back = m.parse_plan(model.layout, msg, TS_NS)
+    assert back.blocking == (1, 3, 6)
+    assert back.t == pytest.approx(0.124, abs=1e-12)
+    np.testing.assert_array_equal(back.du, plan.du)
+    np.testing.assert_array_equal(back.a_b, plan.a_b)
+
+
+@pytest.mark.parametrize(
+    ("spoil", "message"),
+    [
+        (lambda msg: msg.joint_names.pop(), "plan coordinates do not match"),
+        (lambda msg: msg.points.pop(), "plan blocks must carry"),
+        (lambda msg: setattr(msg.points[1].time_from_start, "nanosec", 3_000_000), "whole samples"),
+        (lambda msg: msg.points[0].effort.__setitem__(0, float("nan")), "plan is not finite"),
+        (lambda msg: msg.points[2].accelerations.__setitem__(0, 9.0), "bias a_b differs"),
+        (lambda msg: msg.points.clear(), "plan has 0 points"),
+    ],
+)
+def test_a_malformed_plan_is_refused_saying_why(model: RobotModel, spoil, message) -> None:
+    n = model.layout.n_task
+    msg = m.plan_msg(
+        model.layout, Plan(t=0.0, sample_time_s=TS, blocking=(1, 3, 6), du=np.zeros((3, n)), a_b=np.zeros(n))
+    )
+    spoil(msg)
+    with pytest.raises(m.MessageError, match=message):
+        m.parse_plan(model.layout, msg, TS_NS)
+
+
+def test_plant_servo_tick_publishes_the_sample_then_applies_the_servo_without_waiting(model, settings) -> None:
+    """Each tick: the sample out, the servo's torque at its state (F_s while no plan came, then
+    the plan), the next sample integrated; a plan from the future or older than the one held is
+    refused; the status on /diagnostics carries the plan age."""
+    pub, clock = Sent(), Clockwork()
+    plant = _plant_logic(model, settings, pub, clock)
+    assert [t.name for t, _ in plant.handlers()] == [topo.PLAN.name]
+    handler = {t.name: h for t, h in plant.handlers()}[topo.PLAN.name]
+    for _ in range(3):  # no plan yet: F_s
+        plant.poll()
+        clock.t += TS
+    assert plant.k == 3
+    assert len(pub.sent[topo.JOINT_STATES.name]) == 3
+    assert pub.sent.get(topo.COMMAND.name) is None
+    assert [m.from_stamp(c.header.stamp) for c in pub.sent[topo.SERVO_COMMAND.name]] == [0, TS_NS, 2 * TS_NS]
+    assert plant.servo is not None
+    assert plant.servo.ws.stale_ticks == 3
+    n = model.layout.n_task
+    plan = Plan(t=2 * TS, sample_time_s=TS, blocking=(1, 3, 6), du=np.full((3, n), 0.01), a_b=np.zeros(n))
+    handler(m.plan_msg(model.layout, plan))
+    future = Plan(t=9 * TS, sample_time_s=TS, blocking=(1, 3, 6), du=np.zeros((3, n)), a_b=np.zeros(n))
+    handler(m.plan_msg(model.layout, future))
+    handler(m.plan_msg(model.layout, Plan(t=TS, sample_time_s=TS, blocking=(1, 3, 6), du=plan.du, a_b=plan.a_b)))
+    assert plant.servo.plans == 1
+    assert plant.rejections.counts == {(topo.PLAN.name, "future"): 1, (topo.PLAN.name, "stale"): 1}
+    for _ in range(3):
+        plant.poll()
+        clock.t += TS
+    assert plant.servo.ws.stale_ticks == 3  # the plan applied at the three ticks after it
+    assert plant.servo.last.block == 1  # 3 ticks old (nodes 1-3 are block 1)
+    status = [s for s in pub.sent[topo.SERVO_DIAGNOSTICS.name] if s.status[0].name == "plant_simulator/servo"]
+    assert status
+    values = {kv.key: kv.value for kv in status[-1].status[0].values}
+    assert float(values["plan_age_ms"]) == pytest.approx(2.0 * (plant.k - 1 - 2))
+    assert int(values["servo_fallbacks"]) == 3
+
+
+def test_plant_refuses_split_mode_in_lockstep(model, settings) -> None:
+    plant = Plant(model.description, load_plant_settings(CONFIG / "plant.yaml"), joint_order=model.layout.joint_names)
+    with pytest.raises(PnmpcError, match="realtime mode only"):
+        PlantLogic(model.layout, plant, TS, "lockstep", PlantLoopSettings(), Sent(), servo=_servo(model, settings))
+
+
+def test_controller_in_split_mode_publishes_a_plan_for_the_newest_state(model, settings) -> None:
+    pub = Sent()
+    ctx: dict[str, Any] = {"controller_settings": settings}
+    params = {p.name: p.default_value(ctx) for p in CONTROLLER}
+    run_settings, _, _ = controller_settings(settings, params, "realtime")
+    ctl = ControllerLogic(model, run_settings, "realtime", pub, servo=True)
+    names = [t.name for t, _ in ctl.handlers()]
+    assert topo.REFERENCE_TOPIC.name not in names  # mu_r from controller_config, as the servo's
+    h = {t.name: hh for t, hh in ctl.handlers()}
+    q, v = model.initial_state()
+    h[topo.JOINT_STATES.name](m.joint_state_msg(model.layout, 6 * TS_NS, q[7:], v[6:], np.zeros(len(q) - 7)))
+    h[topo.BASE_ODOM.name](m.odom_msg(6 * TS_NS, q[:7], v[:6]))
+    plans = pub.sent[topo.PLAN.name]
+    assert len(plans) == 1
+    assert topo.COMMAND.name not in pub.sent
+    plan = m.parse_plan(model.layout, plans[0], TS_NS)
+    assert plan.t == pytest.approx(6 * TS)
+    assert plan.blocking == run_settings.blocking
+    diag = {kv.key: kv.value for kv in pub.sent[topo.DIAGNOSTICS.name][-1].status[0].values}
+    assert diag["plans"] == "1"
+
+
+def test_split_mode_needs_realtime_and_the_servos_gains(settings) -> None:
+    with pytest.raises(ParameterError, match="realtime mode only"):
+        check_split_mode("lockstep", settings.gains, settings.gains)
+    with pytest.raises(ParameterError, match="gains"):
+        check_split_mode("realtime", GainSettings(omega=25.0), settings.gains)
+    check_split_mode("realtime", settings.gains, settings.gains)
+
+
+def test_start_script_passes_servo_to_every_node_and_refuses_it_in_lockstep(capsys) -> None:
+    args = build_parser().parse_args(["--mode", "realtime", "--servo", "--controller", "pnmpc1"])
+    for name in topo.NODES:
+        assert f"{name}:servo:=true" in _node_command(name, args)
+    assert f"{topo.PLANT}:servo_variant:=pnmpc1" in _node_command(topo.PLANT, args)
+    plain = build_parser().parse_args(["--mode", "realtime"])
+    assert not any("servo" in a for a in _node_command(topo.PLANT, plain))
+    assert start_main(["--servo", "--params-file", str(CONFIG / "suite.yaml")]) == 2
+    assert "--servo: split mode runs with --mode realtime" in capsys.readouterr().err
+
+
+@pytest.mark.dds
+def test_realtime_split_mode_run_completes_and_its_diagnostics_carry_the_plan_age(procs: Procs, tmp_path) -> None:
+    domain_id = domain(12)
+    out = tmp_path / "diag.json"
+    listener = procs.start([sys.executable, LISTENER, out, "--seconds", "120"], env=ros_env(domain_id))
+    listener.wait_line("listener up", 60)
+    suite = procs.start(
+        [
+            PNMPC,
+            "start",
+            "--domain-id",
+            str(domain_id),
+            "--localhost-only",
+            "--mode",
+            "realtime",
+            "--servo",
+            "--duration",
+            "3",
+            "--quiet",
+        ]
+    )
+    assert suite.wait(timeout=150) == 0, suite.stderr
+    assert listener.interrupt(timeout=30) == 0, listener.stderr
+    got = json.loads(out.read_text())
+    servo = got["last"]["plant_simulator/servo"]
+    plant = got["last"][topo.PLANT]
+    assert int(servo["plans"]) >= 1  # the controller's plans reached the servo
+    ages = got["plan_ages_ms"]
+    assert ages
+    assert all(a >= 0 for a in ages if np.isfinite(a))
+    assert np.isfinite(ages[-1])
+    for key in ("plan_age_median_ms", "plan_age_p99_ms", "plan_rate_hz", "servo_projections", "servo_fallbacks"):
+        assert key in servo, key
+    assert float(servo["t"]) == pytest.approx(3.0, abs=0.01)  # the status at the run's end
+    assert float(plant["tracking_rms_m"]) > 0  # the plant measured its truth after t = 2 s
