@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
-"""The node suite on DDS: realtime latency and misses at 500 Hz and 1 kHz; lockstep speed.
+"""The node suite on DDS: realtime latency and misses at 500 Hz and 1 kHz; lockstep speed; split mode.
 
-Usage: python scripts/bench_suite.py [--seconds 20] [--domain-id 77]
+Usage: python scripts/bench_suite.py [--seconds 20] [--domain-id 77] [--runs realtime:500,split:500,split:1000]
 
 Realtime: the plant ticks on the wall clock at the sample rate, whatever arrives; the latency
 is from a sample's tick (the instant its state stands for) to the plant's receipt of the command
@@ -10,6 +10,14 @@ Overruns: ticks the plant itself could not keep. Bias held, no reference, fallba
 controller's counts of samples without a model output, skipped for want of a reference window,
 and answered by F_s alone. Lockstep: sim
 seconds per wall second. Every run on its own ROS_DOMAIN_ID, discovery limited to localhost.
+
+Every run also reports the plant's truth: the tracked end effector's RMS error over t >= 2 s and
+its settling time to 1 mm (plant_simulator measures them as it runs). Split mode (``split:RATE``,
+``pnmpc start --mode realtime --servo``): a miss is a tick the plant's loop (servo included) could
+not keep; the plan rate, the plan age's median and p99 (at the servo's ticks), the servo's
+projections onto eq 15, its fallbacks to F_s and the applied inputs that violate eq 15 come from
+its status on /diagnostics. At 1 kHz the controller keeps a 20 ms horizon in three blocks
+(horizon 20, blocking 2, 6, 12), so that its plan lasts as long as at 500 Hz.
 """
 
 from __future__ import annotations
@@ -44,12 +52,19 @@ n.create_subscription(DiagnosticArray, topo.PLANT_DIAGNOSTICS.name, cb, topo.PLA
 # serialized, decoded once at the end: this listener must not load the machine it measures
 n.create_subscription(DiagnosticArray, topo.DIAGNOSTICS.name, lambda raw: ctl.__setitem__(0, raw),
                       topo.DIAGNOSTICS.qos_for({mode!r}), raw=True)
+servo = [None]  # split mode: the servo's status, published reliable (the controller's is best effort)
+n.create_subscription(DiagnosticArray, topo.SERVO_DIAGNOSTICS.name, lambda raw: servo.__setitem__(0, raw),
+                      topo.SERVO_DIAGNOSTICS.qos, raw=True)
 t0 = time.monotonic()
 while time.monotonic() - t0 < {seconds}:
     rclpy.spin_once(n, timeout_sec=0.1)
 if ctl[0] is not None:
     d = deserialize_message(ctl[0], DiagnosticArray)
-    last.update({{"ctl_" + kv.key: kv.value for kv in d.status[0].values}})
+    if d.status[0].name == topo.CONTROLLER:
+        last.update({{"ctl_" + kv.key: kv.value for kv in d.status[0].values}})
+if servo[0] is not None:
+    d = deserialize_message(servo[0], DiagnosticArray)
+    last.update({{"servo_" + kv.key: kv.value for kv in d.status[0].values}})
 print(json.dumps(last))
 """
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
@@ -71,12 +86,24 @@ def node_cpu_seconds(start_pid: int) -> dict[str, float]:
     return out
 
 
-def run(mode: str, sample_time: float, seconds: float, domain: int, tmp: Path, priorities: bool) -> dict[str, str]:
+#: Split mode's horizon: 20 ms in three blocks at any rate (at 500 Hz, config/controller.yaml's).
+SPLIT_HORIZON_S = 0.02
+
+
+def run(
+    mode: str, sample_time: float, seconds: float, domain: int, tmp: Path, priorities: bool, servo: bool = False
+) -> dict[str, str]:
     cfg = default_config_dir()
     ctl = yaml.safe_load((cfg / "controller.yaml").read_text())
     ctl["sample_time_s"] = sample_time
     ctl["deadline_s"] = sample_time
-    ctl_path = tmp / f"controller_{int(1 / sample_time)}.yaml"
+    if servo:
+        horizon = round(SPLIT_HORIZON_S / sample_time)
+        scale = horizon / ctl["horizon"]
+        ctl["horizon"] = horizon
+        ctl["blocking"] = [round(b * scale) for b in ctl["blocking"]]
+        ctl["blocking"][-1] += horizon - sum(ctl["blocking"])
+    ctl_path = tmp / f"controller_{'split_' if servo else ''}{int(1 / sample_time)}.yaml"
     ctl_path.write_text(yaml.safe_dump(ctl))
     params = yaml.safe_load((cfg / "suite.yaml").read_text())
     params["/**"]["ros__parameters"]["controller_config"] = str(ctl_path)
@@ -84,7 +111,7 @@ def run(mode: str, sample_time: float, seconds: float, domain: int, tmp: Path, p
         for section in params.values():
             section["ros__parameters"].pop("realtime_priority", None)
         params["/**"]["ros__parameters"]["realtime_priority"] = 0
-    params_path = tmp / f"suite_{mode}_{int(1 / sample_time)}.yaml"
+    params_path = tmp / f"suite_{mode}_{'split_' if servo else ''}{int(1 / sample_time)}.yaml"
     params_path.write_text(yaml.safe_dump(params))
     start = [
         sys.executable,
@@ -100,6 +127,7 @@ def run(mode: str, sample_time: float, seconds: float, domain: int, tmp: Path, p
         "--quiet",
         "--params-file",
         str(params_path),
+        *(["--servo"] if servo else []),
     ]
     suite = subprocess.Popen(start, stdout=subprocess.PIPE, text=True)
     assert suite.stdout is not None
@@ -134,37 +162,71 @@ def main() -> int:
         help="every node on the normal scheduler (realtime_priority 0), as with realtime_priority unset",
     )
     ap.add_argument(
-        "--runs", default="realtime:500,realtime:1000,lockstep:500", help="comma-separated mode:rate_hz pairs"
+        "--runs",
+        default="realtime:500,realtime:1000,lockstep:500,split:500,split:1000",
+        help="comma-separated mode:rate_hz pairs; mode lockstep, realtime or split (realtime with --servo)",
     )
     args = ap.parse_args()
     print(
         "| mode | rate | samples | latency median (ms) | p99 (ms) | p99.9 (ms) | max (ms) | missed samples | miss rate "
-        "| overruns | bias held | no reference | fallbacks | sim s per wall s |"
+        "| overruns | bias held | no reference | fallbacks | sim s per wall s | tracking RMS (mm, t >= 2 s) "
+        "| settling (s) |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    split_rows: list[str] = []
     with tempfile.TemporaryDirectory() as tmpd:
         tmp = Path(tmpd)
         cpu_tables: list[tuple[str, dict[str, float]]] = []
         runs = [(r.split(":")[0], 1.0 / float(r.split(":")[1])) for r in args.runs.split(",")]
-        for i, (mode, Ts) in enumerate(runs):
-            d = run(mode, Ts, args.seconds, args.domain_id + i, tmp, not args.no_priorities)
+        for i, (kind, Ts) in enumerate(runs):
+            servo = kind == "split"
+            mode = "realtime" if servo else kind
+            d = run(mode, Ts, args.seconds, args.domain_id + i, tmp, not args.no_priorities, servo)
             cpu = d.pop("cpu_ms_per_sample")
             if mode == "realtime":  # per sample period of wall time: a lockstep sample has no fixed period
-                cpu_tables.append((f"{mode} {1 / Ts:.0f} Hz", cpu))
+                cpu_tables.append((f"{kind} {1 / Ts:.0f} Hz", cpu))
             steps = int(d.get("steps", 0))
-            late = int(d.get("late", 0))
+            overruns = int(d.get("overruns", 0))
+            # split mode: a miss is a tick the plant's own loop (the servo included) did not keep
+            late = overruns if servo else int(d.get("late", 0))
+            ticks = steps + overruns if servo else steps
             rate = f"{1 / Ts:.0f} Hz"
             sim_per_wall = float(d.get("t", 0)) / max(float(d.get("wall_s", 1)), 1e-9)
-            miss = f"{100 * late / steps:.2f} %" if steps else "-"
+            miss = f"{100 * late / ticks:.2f} %" if ticks else "-"
             rt = mode == "realtime"
+            rms = float(d.get("tracking_rms_m", -1))
+            settle = float(d.get("settling_time_s", -1))
             print(
-                f"| {mode} | {rate} | {steps} | {float(d.get('latency_median_ms', 0)):.3f} "
+                f"| {kind} | {rate} | {steps} | {float(d.get('latency_median_ms', 0)):.3f} "
                 f"| {float(d.get('latency_p99_ms', 0)):.3f} | {float(d.get('latency_p999_ms', 0)):.3f} "
                 f"| {float(d.get('latency_max_ms', 0)):.3f} | {late if rt else '-'} | {miss if rt else '-'} "
                 f"| {d.get('overruns', '-') if rt else '-'} | {d.get('ctl_bias_held', '-')} "
-                f"| {d.get('ctl_reference_short', '-')} | {d.get('ctl_fallbacks', '-')} | {sim_per_wall:.3f} |",
+                f"| {d.get('ctl_reference_short', '-')} | {d.get('ctl_fallbacks', '-')} | {sim_per_wall:.3f} "
+                f"| {f'{1e3 * rms:.4f}' if rms >= 0 else '-'} | {f'{settle:.3f}' if settle >= 0 else 'not settled'} |",
                 flush=True,
             )
+            if servo:
+                split_rows.append(
+                    f"| {rate} | {d.get('servo_plans', '-')} | {float(d.get('servo_plan_rate_hz', 0)):.0f} "
+                    f"| {float(d.get('servo_plan_age_median_ms', float('nan'))):.1f} "
+                    f"| {float(d.get('servo_plan_age_p99_ms', float('nan'))):.1f} "
+                    f"| {float(d.get('servo_plan_age_max_ms', float('nan'))):.1f} "
+                    f"| {d.get('servo_servo_projections', '-')} | {d.get('servo_servo_fallbacks', '-')} "
+                    f"| {d.get('servo_servo_infeasible', '-')} | {d.get('servo_passivity_violations', '-')} "
+                    f"| {float(d.get('servo_servo_step_median_ms', 0)):.3f} "
+                    f"| {float(d.get('servo_servo_step_p99_ms', 0)):.3f} |"
+                )
+    if split_rows:
+        print()
+        print("Split mode: the plans and the servo (its status on /diagnostics at the end of the run):")
+        print()
+        print(
+            "| servo rate | plans | plan rate (Hz) | plan age median (ms) | p99 (ms) | max (ms) | projections "
+            "| fallbacks (F_s alone) | infeasible | passivity violations | servo step median (ms) | p99 (ms) |"
+        )
+        print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+        for row in split_rows:
+            print(row)
     print()
     print("CPU per sample (ms), user + system, over the middle of each run; two cores give 2 x the sample time:")
     print()

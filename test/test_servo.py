@@ -186,6 +186,7 @@ def test_servo_applied_input_never_violates_passivity(model: RobotModel, setting
     assert np.all(np.abs(so.tau) <= model.torque_limits)
     if not d.infeasible:
         assert d.passivity_margin >= -VIOLATION_REL * d.passivity_scale
+        assert ws.violations == 0
     else:  # then not even the nearest torque within the limits meets it: F_s itself is out of them
         assert d.saturated
 

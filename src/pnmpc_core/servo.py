@@ -48,6 +48,9 @@ PROJECTION_INSET = 1e-12
 #: answer, mended to 1e-12 by the controller, carried through Jbar^T J^T): left as it is, ten
 #: times inside what counts as a violation (plant_sim.scenario.metrics, 1e-9).
 ROUNDOFF_REL = 1e-10
+#: An applied input violates eq 15 when its margin is below this fraction of its terms' size (the
+#: project's one definition: plant_sim.scenario.metrics.passivity_violations).
+VIOLATION_REL = 1e-9
 #: The oldest plan a servo may be told to use, whatever the horizon (s).
 MAX_PLAN_AGE_MAX_S = 10.0
 
@@ -103,6 +106,7 @@ class ServoWorkspace:
     projections: int = 0
     infeasible_ticks: int = 0
     saturated_ticks: int = 0
+    violations: int = 0  # applied inputs with eq 15 violated beyond VIOLATION_REL (only when infeasible)
     counts_by_reason: dict[str, int] = field(default_factory=dict)
 
 
@@ -213,6 +217,7 @@ class Servo:
         ws.projections += diag.projected
         ws.infeasible_ticks += diag.infeasible
         ws.saturated_ticks += diag.saturated
+        ws.violations += diag.constraint_imposed and diag.passivity_margin < -VIOLATION_REL * diag.passivity_scale
         return ServoOutput(tau=tau, F=F, F_s=F_s, du=np.array(du), e=e, edot=edot, diagnostics=diag)
 
     # ---- the projection ----------------------------------------------------------------------

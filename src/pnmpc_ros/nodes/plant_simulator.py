@@ -146,6 +146,7 @@ class ServoLoop:
             ("servo_projections", ws.projections),
             ("servo_fallbacks", ws.stale_ticks),  # ticks on F_s alone: no plan within its horizon
             ("servo_infeasible", ws.infeasible_ticks),
+            ("passivity_violations", ws.violations),  # applied inputs outside eq 15 (beyond 1e-9)
             ("servo_saturated", ws.saturated_ticks),
             ("last_fallback_reason", self.last_reason),
             *((f"servo_fallbacks {r}", c) for r, c in sorted(ws.counts_by_reason.items())),
