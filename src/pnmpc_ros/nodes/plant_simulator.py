@@ -52,8 +52,11 @@ class PlantLoopSettings:
 
 #: The plant's housekeeping period (s, wall clock): its node's timer, and split mode's ticks.
 HOUSEKEEPING_S = 1.0
-#: Plan ages and servo step times kept for the medians and p99s of the servo's status.
-SERVO_WINDOW = 10_000
+#: Plan ages and servo step times kept for the medians and p99s of the servo's status: over the
+#: whole window at the run's end, over the recent ticks before (a percentile of the whole window
+#: while running would cost its tick milliseconds).
+SERVO_WINDOW = 100_000
+SERVO_STATUS_RECENT = 500
 
 
 class Tracker:
@@ -78,6 +81,28 @@ class Tracker:
         ]
 
 
+class _Ring:
+    """The last ``size`` values of a float series, preallocated (no per-tick allocation)."""
+
+    def __init__(self, size: int) -> None:
+        self.buf = np.empty(size)
+        self.n = 0  # values added so far
+
+    def add(self, x: float) -> None:
+        self.buf[self.n % len(self.buf)] = x
+        self.n += 1
+
+    def last(self, k: int = 0) -> np.ndarray:
+        """The last k values (0: all kept), in no particular order."""
+        have = min(self.n, len(self.buf))
+        k = have if k <= 0 else min(k, have)
+        if have < len(self.buf):
+            return self.buf[have - k : have]
+        end = self.n % len(self.buf)
+        idx = (np.arange(end - k, end)) % len(self.buf)
+        return self.buf[idx]
+
+
 class ServoLoop:
     """Split mode's servo inside the plant: the newest plan taken, the input at every tick, and
     the figures its status reports."""
@@ -92,8 +117,8 @@ class ServoLoop:
         self.plans = 0  # plans taken
         self.first_plan_at: float | None = None
         self.last_plan_at = 0.0
-        self.ages_ms: deque[float] = deque(maxlen=SERVO_WINDOW)
-        self.step_ms: deque[float] = deque(maxlen=SERVO_WINDOW)
+        self.ages_ms = _Ring(SERVO_WINDOW)
+        self.step_ms = _Ring(SERVO_WINDOW)
         self.last_reason = ""
         self.last_margin = 0.0
         self.last = ServoDiagnostics()
@@ -116,10 +141,10 @@ class ServoLoop:
     def tick(self, ns: int, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         t0 = time.perf_counter()
         out = self.servo.step(self.ws, ns * 1e-9, q, v, self.plan)
-        self.step_ms.append(1e3 * (time.perf_counter() - t0))
+        self.step_ms.add(1e3 * (time.perf_counter() - t0))
         d = out.diagnostics
         if not math.isnan(d.plan_age_s):
-            self.ages_ms.append(1e3 * d.plan_age_s)
+            self.ages_ms.add(1e3 * d.plan_age_s)
         if d.stale:
             self.last_reason = d.stale_reason
         self.last_margin = d.passivity_margin
@@ -131,9 +156,12 @@ class ServoLoop:
             return 0.0
         return (self.plans - 1) / (self.last_plan_at - self.first_plan_at)
 
-    def values(self) -> list[tuple[str, object]]:
-        ages = np.asarray(self.ages_ms) if self.ages_ms else np.full(1, np.nan)
-        steps = np.asarray(self.step_ms) if self.step_ms else np.zeros(1)
+    def values(self, recent: int = 0) -> list[tuple[str, object]]:
+        """The status; medians and p99s over the last ``recent`` ticks (0: the whole window)."""
+        ages = self.ages_ms.last(recent)
+        steps = self.step_ms.last(recent)
+        ages = ages if len(ages) else np.full(1, np.nan)
+        steps = steps if len(steps) else np.zeros(1)
         ws = self.ws
         return [
             ("plan_age_ms", float(ages[-1])),
@@ -520,7 +548,8 @@ class PlantLogic(SampleLogic):
         d = self.servo.last
         level = 1 if d.stale else 0
         message = f"F_s alone: {d.stale_reason}" if d.stale else "plan applied"
-        vals = [("t", self.ns * 1e-9), *self.servo.values(), ("overruns", self.counts["overruns"])]
+        recent = 0 if self.finished() else SERVO_STATUS_RECENT
+        vals = [("t", self.ns * 1e-9), *self.servo.values(recent), ("overruns", self.counts["overruns"])]
         self.p_servo_diag.publish(m.diagnostics_msg(self.ns, f"{topo.PLANT}/servo", level, message, vals))
 
     def _watch(self, on_time: bool) -> None:
@@ -561,7 +590,7 @@ class PlantLogic(SampleLogic):
             ("safe", self.safe),
             ("stalled", self.stalled),
             *(self.tracker.values() if self.tracker is not None else []),
-            *(self.servo.values() if self.servo is not None else []),
+            *(self.servo.values(0 if self.finished() else SERVO_STATUS_RECENT) if self.servo is not None else []),
             *self.rejections.values(),
         ]
         message = "SAFE" if self.safe else "stalled" if self.stalled else "commands"
