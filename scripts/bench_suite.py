@@ -16,8 +16,8 @@ its settling time to 1 mm (plant_simulator measures them as it runs). Split mode
 ``pnmpc start --mode realtime --servo``): a miss is a tick the plant's loop (servo included) could
 not keep; the plan rate, the plan age's median and p99 (at the servo's ticks), the servo's
 projections onto eq 15, its fallbacks to F_s and the applied inputs that violate eq 15 come from
-its status on /diagnostics. At 1 kHz the controller keeps a 20 ms horizon in three blocks
-(horizon 20, blocking 2, 6, 12), so that its plan lasts as long as at 500 Hz.
+its status on /diagnostics. Split runs use a 20 ms horizon in blocks of 4, 4 and 12 ms at any
+rate (SPLIT_BLOCKS_S).
 """
 
 from __future__ import annotations
@@ -86,8 +86,10 @@ def node_cpu_seconds(start_pid: int) -> dict[str, float]:
     return out
 
 
-#: Split mode's horizon: 20 ms in three blocks at any rate (at 500 Hz, config/controller.yaml's).
-SPLIT_HORIZON_S = 0.02
+#: Split mode's input blocks (s): a 20 ms horizon whose first block lasts 4 ms, so that a plan a
+#: tick or two old still applies its first, finest block (with config/controller.yaml's 1, 3, 6
+#: samples a one-tick-old plan applies block 1: offline, 0.0089 mm RMS against 0.0051 mm).
+SPLIT_BLOCKS_S = (0.004, 0.004, 0.012)
 
 
 def run(
@@ -98,11 +100,8 @@ def run(
     ctl["sample_time_s"] = sample_time
     ctl["deadline_s"] = sample_time
     if servo:
-        horizon = round(SPLIT_HORIZON_S / sample_time)
-        scale = horizon / ctl["horizon"]
-        ctl["horizon"] = horizon
-        ctl["blocking"] = [round(b * scale) for b in ctl["blocking"]]
-        ctl["blocking"][-1] += horizon - sum(ctl["blocking"])
+        ctl["blocking"] = [round(b / sample_time) for b in SPLIT_BLOCKS_S]
+        ctl["horizon"] = sum(ctl["blocking"])
     ctl_path = tmp / f"controller_{'split_' if servo else ''}{int(1 / sample_time)}.yaml"
     ctl_path.write_text(yaml.safe_dump(ctl))
     params = yaml.safe_load((cfg / "suite.yaml").read_text())
@@ -147,7 +146,12 @@ def run(
     # CPU per sample period, in ms: what each process costs the two cores per sample
     diag["cpu_ms_per_sample"] = {k: 1e3 * (cpu1[k] - cpu0.get(k, 0.0)) / ((c1 - c0) / sample_time) for k in cpu1}
     suite.send_signal(2)
-    suite.wait(timeout=30)
+    try:
+        suite.wait(timeout=60)
+    except subprocess.TimeoutExpired:  # a starved start script: its nodes die with it (lifeline)
+        print(f"the start script did not stop within 60 s ({mode}); killed", file=sys.stderr)
+        suite.kill()
+        suite.wait(timeout=30)
     return diag
 
 
