@@ -23,6 +23,7 @@ rate (SPLIT_BLOCKS_S).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import subprocess
@@ -86,6 +87,7 @@ def node_cpu_seconds(start_pid: int) -> dict[str, float]:
     return out
 
 
+MAX_AHEAD_S = 0.1
 #: Split mode's input blocks (s): a 20 ms horizon whose first block lasts 4 ms, so that a plan a
 #: tick or two old still applies its first, finest block (with config/controller.yaml's 1, 3, 6
 #: samples a one-tick-old plan applies block 1: offline, 0.0089 mm RMS against 0.0051 mm).
@@ -106,6 +108,9 @@ def run(
     ctl_path.write_text(yaml.safe_dump(ctl))
     params = yaml.safe_load((cfg / "suite.yaml").read_text())
     params["/**"]["ros__parameters"]["controller_config"] = str(ctl_path)
+    # The same 0.1 s of tolerance for messages ahead at every rate (the default 50 samples is 0.1 s
+    # at 500 Hz): a node starved for longer in realtime refuses every later sample as "future".
+    params["/**"]["ros__parameters"]["max_ahead_samples"] = round(MAX_AHEAD_S / sample_time)
     if not priorities:
         for section in params.values():
             section["ros__parameters"].pop("realtime_priority", None)
@@ -148,10 +153,14 @@ def run(
     suite.send_signal(2)
     try:
         suite.wait(timeout=60)
-    except subprocess.TimeoutExpired:  # a starved start script: its nodes die with it (lifeline)
-        print(f"the start script did not stop within 60 s ({mode}); killed", file=sys.stderr)
+    except subprocess.TimeoutExpired:  # a starved start script: it and its nodes are killed
+        print(f"the start script did not stop within 60 s ({mode}); killed with its nodes", file=sys.stderr)
+        children = Path(f"/proc/{suite.pid}/task/{suite.pid}/children").read_text().split()
         suite.kill()
         suite.wait(timeout=30)
+        for pid in children:
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(int(pid), 9)
     return diag
 
 

@@ -23,10 +23,11 @@ from plant_sim.scenario.split_loop import run_split_scenario
 from pnmpc_core.control_computer import ControlComputer
 from pnmpc_core.controller import ControllerSettings, PassivitySettings, PnmpcController, load_controller_settings
 from pnmpc_core.errors import PnmpcError
-from pnmpc_core.model import RobotModel, initial_task_pose
+from pnmpc_core.model import RobotModel, initial_task_pose, mass_matrix
 from pnmpc_core.plan import Plan
 from pnmpc_core.qp import DaqpSolver, SolverSettings
 from pnmpc_core.reference import make_reference
+from pnmpc_core.safety import safe_damping_torque
 from pnmpc_core.servo import Servo, ServoSettings, project_box_halfspace
 
 #: An applied input violates eq 15 when its margin is below this fraction of its terms' size:
@@ -187,8 +188,11 @@ def test_servo_applied_input_never_violates_passivity(model: RobotModel, setting
     if not d.infeasible:
         assert d.passivity_margin >= -VIOLATION_REL * d.passivity_scale
         assert ws.violations == 0
-    else:  # then not even the nearest torque within the limits meets it: F_s itself is out of them
-        assert d.saturated
+    else:  # not even the nearest torque within the limits meets it (F_s itself is out of them):
+        assert d.saturated  # the safe command, which can only take energy out
+        np.testing.assert_allclose(
+            so.tau, safe_damping_torque(mass_matrix(model, model.create_workspace(), q), v, model.torque_limits)
+        )
 
 
 def test_servo_projects_only_an_input_that_violates_and_counts_it(model: RobotModel, settings) -> None:

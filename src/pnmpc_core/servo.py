@@ -19,6 +19,9 @@ only at the MPC's samples. If the clipped command already meets it, it is applie
 With nu_p > 0 the ball is cut by supporting planes, as the controller does, and what a cut
 leaves outside is pulled back along the segment to the clipped F_s.
 
+Where no torque within the limits meets the constraint (F_s itself far beyond them), the servo
+applies the safe command (pnmpc_core.safety: rate damping within the limits), flagged.
+
 A plan older than its horizon (or none, or one from the future) gives F_s alone, flagged; F_s
 keeps the last plan's bias estimate a_b, as the controller's own fallback does.
 
@@ -38,6 +41,7 @@ from .errors import PnmpcError
 from .model import RobotModel, Workspace, task_error
 from .plan import Plan
 from .reference import Reference
+from .safety import safe_damping_torque
 from .settings import check_range
 from .task_space import task_dynamics
 
@@ -77,7 +81,7 @@ class ServoDiagnostics:
     block: int = -1  # the plan block applied (-1: none)
     saturated: bool = False  # the command was clipped to the actuator limits
     projected: bool = False  # moved onto the passivity constraint
-    infeasible: bool = False  # no torque within the limits meets the constraint (the nearest is applied)
+    infeasible: bool = False  # no torque within the limits meets the constraint (the safe command is applied)
     constraint_imposed: bool = False
     supply_rate: float = 0.0  # w^T z of the applied input
     passivity_margin: float = 0.0  # (-rho z^T z - nu_p w^T w) - w^T z: >= 0 when it holds
@@ -207,6 +211,8 @@ class Servo:
             tau, diag.projected, diag.infeasible = self._impose(
                 tau, tau_cmd, td.Jbar, JbT, z, c, F_s, td.J.T, td.N.T @ tau0
             )
+            if diag.infeasible:  # no torque within the limits meets eq 15: the safe command, which removes energy
+                tau = np.clip(safe_damping_torque(td.M, td.v, lim), -lim, lim)  # to the ulp
         F = JbT @ tau
         w = F - c
         wz, ww = float(w @ z), float(w @ w)
