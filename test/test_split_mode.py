@@ -24,7 +24,7 @@ from pnmpc_core.servo import Servo
 from pnmpc_ros.nodes.parameters import CONTROLLER, ParameterError
 from pnmpc_ros.nodes.plant_simulator import PlantLogic, PlantLoopSettings
 from pnmpc_ros.nodes.pnmpc_controller import ControllerLogic, check_split_mode, controller_settings
-from pnmpc_ros.start.script import _node_command, build_parser
+from pnmpc_ros.start.script import _node_command, build_parser, node_overrides
 from pnmpc_ros.start.script import main as start_main
 from pnmpc_ros.wiring import messages as m
 from pnmpc_ros.wiring import topology as topo
@@ -195,8 +195,9 @@ def test_split_mode_needs_realtime_and_the_servos_gains(settings) -> None:
 def test_start_script_passes_servo_to_every_node_and_refuses_it_in_lockstep(capsys) -> None:
     args = build_parser().parse_args(["--mode", "realtime", "--servo", "--controller", "pnmpc1"])
     for name in topo.NODES:
-        assert f"{name}:servo:=true" in _node_command(name, args)
-    assert f"{topo.PLANT}:servo_variant:=pnmpc1" in _node_command(topo.PLANT, args)
+        assert node_overrides(name, args)["servo"] is True
+        assert f"{name}:servo:=True" in _node_command(name, args)
+    assert node_overrides(topo.PLANT, args)["servo_variant"] == "pnmpc1"
     plain = build_parser().parse_args(["--mode", "realtime"])
     assert not any("servo" in a for a in _node_command(topo.PLANT, plain))
     assert start_main(["--servo", "--params-file", str(CONFIG / "suite.yaml")]) == 2

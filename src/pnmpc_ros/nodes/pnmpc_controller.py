@@ -230,7 +230,7 @@ class ControllerLogic(StateLogic):
             cmd: Any = m.plan_msg(self.layout, out.plan)
             self.plans += 1
         else:
-            cmd = m.command_msg(self.layout, ns, out.tau)
+            cmd = self.authority.sign(m.command_msg(self.layout, ns, out.tau))
         self.p_cmd.publish(cmd)
         dg = out.diagnostics
         self.fallbacks += bool(dg.fallback)
@@ -283,7 +283,7 @@ class ControllerLogic(StateLogic):
         except Exception:  # q itself is the trouble: no damping, but no push either
             M = np.full((model.layout.n_v, model.layout.n_v), np.nan)
         tau = safe_damping_torque(M, v, model.torque_limits)
-        cmd = m.command_msg(self.layout, ns, tau)
+        cmd = self.authority.sign(m.command_msg(self.layout, ns, tau))
         self.p_cmd.publish(cmd)
         self.safe_commands += 1
         self.last_safe_reason = reason

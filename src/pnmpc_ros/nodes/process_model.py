@@ -20,6 +20,7 @@ from pnmpc_core.process_model import ProcessModel, bias
 
 from ..wiring import messages as m
 from ..wiring import topology as topo
+from ..wiring.authority import Unauthorised
 from .base import HISTORY, PublisherFactory, StampedStore, StateLogic, SuiteNode
 
 
@@ -39,9 +40,18 @@ class ProcessModelLogic(StateLogic):
         self.tau = np.zeros(self.layout.n_v)  # the last valid command
 
     def handlers(self) -> list[tuple[topo.Topic, Callable[[Any], None]]]:
-        topic = topo.SERVO_COMMAND if self.servo else topo.COMMAND  # split mode: what the servo applied
-        take = self.stored(topic, self.cmd, partial(m.parse_command, self.layout))
-        return [*super().handlers(), (topic, take)]
+        if self.servo:  # split mode: what the servo applied, published by the plant itself
+            take = self.stored(topo.SERVO_COMMAND, self.cmd, partial(m.parse_command, self.layout))
+            return [*super().handlers(), (topo.SERVO_COMMAND, take)]
+        take = self.stored(topo.COMMAND, self.cmd, self._parse_command)
+        return [*super().handlers(), (topo.COMMAND, take)]
+
+    def _parse_command(self, msg: JointState) -> np.ndarray:
+        """tau from a command the controller signed; Unauthorised for any other."""
+        refused = self.unauthorised(msg)
+        if refused is not None:
+            raise Unauthorised(*refused)
+        return m.parse_command(self.layout, msg)
 
     def step(self) -> None:
         self._predict()
