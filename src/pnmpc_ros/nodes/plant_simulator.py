@@ -657,6 +657,7 @@ class PlantSimulator(SuiteNode):
         if self.mode == "lockstep":
             self.start_stepping()
         self.create_timer(HOUSEKEEPING_S, self.plant_logic.housekeeping, clock=self.wall)
+        self._status_at = time.monotonic()
 
     def _readers_there(self) -> bool:
         """Every reader the start script asked for is subscribed: nobody misses the first sample."""
@@ -672,3 +673,10 @@ class PlantSimulator(SuiteNode):
 
     def poll(self) -> None:
         self.plant_logic.poll()
+        if self.plant_logic.servo is not None:
+            # Split mode's loop is busy most of each tick and can starve the node's timers: its
+            # status (which the start script watches for a hung node) goes out from here too.
+            now = time.monotonic()
+            if now - self._status_at >= topo.NODE_STATUS_PERIOD_S:
+                self._status_at = now
+                self.publish_status()
