@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 import numpy as np
@@ -26,8 +27,9 @@ from .base import HISTORY, PublisherFactory, StampedStore, StateLogic, SuiteNode
 class ProcessModelLogic(StateLogic):
     """The nominal model driven by the plant's input: y_m a sample ahead, and d."""
 
-    def __init__(self, model: RobotModel, Ts: float, mode: str, pub: PublisherFactory) -> None:
+    def __init__(self, model: RobotModel, Ts: float, mode: str, pub: PublisherFactory, *, servo: bool = False) -> None:
         super().__init__(model.layout, mode, m.stamp_ns(Ts))
+        self.servo = servo
         self.model = model
         self.cmd = StampedStore()
         self.p_out = pub(topo.MODEL_OUTPUT)
@@ -38,6 +40,9 @@ class ProcessModelLogic(StateLogic):
         self.tau = np.zeros(self.layout.n_v)  # the last valid command
 
     def handlers(self) -> list[tuple[topo.Topic, Callable[[Any], None]]]:
+        if self.servo:  # split mode: what the servo applied, published by the plant itself
+            take = self.stored(topo.SERVO_COMMAND, self.cmd, partial(m.parse_command, self.layout))
+            return [*super().handlers(), (topo.SERVO_COMMAND, take)]
         take = self.stored(topo.COMMAND, self.cmd, self._parse_command)
         return [*super().handlers(), (topo.COMMAND, take)]
 
@@ -114,5 +119,5 @@ class ProcessModelNode(SuiteNode):
 
     def __init__(self) -> None:
         super().__init__(topo.PROCESS)
-        self.wire(ProcessModelLogic(self.model, self.Ts, self.mode, self.pub))
+        self.wire(ProcessModelLogic(self.model, self.Ts, self.mode, self.pub, servo=self.params["servo"]))
         self.start_stepping()

@@ -62,6 +62,12 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--mode", choices=("lockstep", "realtime"), default="lockstep")
     ap.add_argument("--duration", type=non_negative_float, default=10.0, help="simulated seconds; 0 runs until Ctrl-C")
     ap.add_argument("--controller", choices=VARIANTS, default=None, help="override the params file's variant")
+    ap.add_argument(
+        "--servo",
+        action="store_true",
+        help="split mode (realtime only): the controller publishes plans at its own rate and the plant's servo "
+        "applies them at every tick (docs/topics.md)",
+    )
     add_dds_options(ap)
     ap.add_argument(
         "--nodes",
@@ -130,6 +136,10 @@ def node_overrides(name: str, args: argparse.Namespace) -> dict[str, object]:
             values["wait_for_clock_node"] = topo.REFERENCE
     if name == topo.CONTROLLER and args.controller:
         values["variant"] = args.controller
+    if args.servo:
+        values["servo"] = True
+        if name == PLANT and args.controller:  # the servo imposes eq 15 for the variants that do
+            values["servo_variant"] = args.controller
     return values
 
 
@@ -429,6 +439,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     params_file = Path(args.params_file)
     if not params_file.is_file():
         print(f"pnmpc start: error: --params-file {args.params_file}: no such file", file=sys.stderr)
+        return 2
+    if args.servo and (args.mode != "realtime" or args.out):
+        print("pnmpc start: error: --servo: split mode runs with --mode realtime, without --out", file=sys.stderr)
         return 2
     from ..nodes.parameters import check_params_file
 
