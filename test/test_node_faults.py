@@ -415,3 +415,50 @@ def test_in_realtime_late_commands_are_held_and_keep_the_plant_out_of_safe(model
         clock.t += TS
         plant.poll()
     assert plant.safe
+
+
+def test_in_realtime_a_node_that_fell_behind_takes_the_samples_after_its_gap(model, ctl_settings) -> None:
+    """Measured from the newest sample taken, a gap longer than max_ahead_samples (a starved node,
+    lost best-effort samples) would make every later sample "future" for the rest of the run; in
+    realtime the wall clock says where sim time is, so the node goes on. Far-future stamps are
+    still refused, and in lockstep nothing changes."""
+    from test_node_logic import FakeClock, FakePublishers, _reference, _state_msgs
+
+    q, v = model.initial_state()
+    gap_ns = 4 * MAX_AHEAD_SAMPLES * TS_NS  # 0.4 s, four times the bound
+    for mode in ("realtime", "lockstep"):
+        kin = KinematicsLogic(model, TS_NS, mode, FakePublishers())
+        clock = FakeClock()
+        kin.wall = clock
+        (js_topic, take_js), (_odom_topic, take_odom) = kin.handlers()[:2]
+        for ns in (0, TS_NS):
+            js, odom = _state_msgs(model, ns, q, v)
+            take_js(js)
+            take_odom(odom)
+        clock.t += gap_ns * 1e-9  # starved, nothing taken
+        before = kin.rejections.total
+        js, odom = _state_msgs(model, TS_NS + gap_ns, q, v)
+        take_js(js)
+        take_odom(odom)
+        taken = kin.rejections.total == before
+        assert taken == (mode == "realtime"), (mode, kin.rejections.counts)
+        far, _ = _state_msgs(model, 10**6 * 10**9, q, v)
+        take_js(far)
+        assert kin.rejections.counts.get((js_topic.name, "future"), 0) >= 1  # far ahead: refused either way
+    # The reference generator's /clock, the same way: after a gap it goes on, a block's windows at most.
+    pubs = FakePublishers()
+    ref = _reference(model, ctl_settings, pubs)
+    ref.follows_wall = True
+    clock = FakeClock()
+    ref.wall = clock
+    ref.on_clock(Clock(clock=m.to_stamp(0)))
+    clock.t += 1.0
+    sent = len(pubs.sent[topo.REFERENCE_TOPIC.name])
+    ref.on_clock(Clock(clock=m.to_stamp(1_000_000_000)))
+    assert ref.last_clock == 1_000_000_000
+    # No burst of the windows gone by: those within a block and max_ahead_samples of now, as after
+    # any jump the bound allows.
+    block_ns = 10 * TS_NS
+    assert len(pubs.sent[topo.REFERENCE_TOPIC.name]) - sent <= 1 + (block_ns + MAX_AHEAD_SAMPLES * TS_NS) // block_ns
+    ref.on_clock(Clock(clock=m.to_stamp(10**6 * 10**9)))
+    assert ref.last_clock == 1_000_000_000

@@ -142,10 +142,29 @@ class SampleLogic:
         self._seen_puts = 0
         self._outputs: list[tuple[Publisher, Any]] = []
         self.rejections = Rejections()
+        #: Realtime: sim time runs with the wall clock (``wall``, s), from the first sample taken.
+        self.follows_wall = mode == "realtime"
+        self.wall: Callable[[], float] = time.monotonic
+        self._wall_origin: tuple[int, float] | None = None
         #: Signs or checks /pnmpc/command (open unless the node was given a key).
         self.authority = CommandAuthority()
         #: Who publishes /pnmpc/command besides the controller, as the graph says (for refusals).
         self.other_command_publishers: Callable[[], str] = str
+
+    def wall_anchor_ns(self) -> int:
+        """Realtime: where sim time has got by the wall clock since the first sample this node
+        took (-1 before it, and in lockstep). A node that was starved, or lost samples, for longer
+        than ``max_ahead_samples`` must take the samples that come after its gap: measured from
+        what it took last, every one would be "future", for the rest of the run."""
+        if self._wall_origin is None:
+            return -1
+        ns0, t0 = self._wall_origin
+        return ns0 + round((self.wall() - t0) * 1e9)
+
+    def note_taken(self, ns: int) -> None:
+        """A sample stamped ``ns`` was taken: the first one sets the wall anchor's origin."""
+        if self.follows_wall and self._wall_origin is None:
+            self._wall_origin = (ns, self.wall())
 
     def unauthorised(self, msg: Any) -> tuple[str, str] | None:
         """(reason, detail) when a command is not the controller's, else None. The reason names the
@@ -190,9 +209,11 @@ class SampleLogic:
             self.rejections.refuse(topic.name, "stale", detail)
             return False
         # Ahead of what: in lockstep, of the newest handled sample (the loop never runs ahead); in
-        # realtime, of the newest sample taken on this topic too, since a node that fell behind
-        # must still take the samples that come now.
-        anchor = self.done_ns if self.mode == "lockstep" else max(self.done_ns, store.max_ns)
+        # realtime, of the newest sample taken on this topic too, and of where the wall clock says
+        # sim time is, since a node that fell behind must still take the samples that come now.
+        anchor = self.done_ns
+        if self.mode != "lockstep":
+            anchor = max(anchor, store.max_ns, self.wall_anchor_ns())
         if anchor >= 0 and ns > anchor + self.max_ahead_ns:
             self.rejections.refuse(
                 topic.name, "future", f"stamp {ns * 1e-9:.4f} s, more than {self.max_ahead_ns * 1e-9:g} s ahead"
@@ -202,6 +223,7 @@ class SampleLogic:
         if held is not None and held is not msg and held != msg:
             self.rejections.refuse(topic.name, "duplicate", f"a different message for stamp {ns * 1e-9:.4f} s")
             return False
+        self.note_taken(ns)
         return True
 
     def stored(

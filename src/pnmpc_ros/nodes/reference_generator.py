@@ -54,8 +54,11 @@ class ReferenceLogic(SampleLogic):
         if ns < 0:
             self.rejections.refuse(topo.CLOCK_TOPIC.name, "malformed", f"negative stamp {ns} ns")
             return
-        if self.last_clock >= 0 and ns > self.last_clock + self.max_ahead_ns:
-            detail = f"{ns * 1e-9:.4f} s, more than {self.max_ahead_ns * 1e-9:g} s after {self.last_clock * 1e-9:.4f} s"
+        # In realtime also ahead of where the wall clock says sim time is: a generator starved for
+        # longer than max_ahead_samples must take the /clock that comes after its gap.
+        anchor = max(self.last_clock, self.wall_anchor_ns())
+        if self.last_clock >= 0 and ns > anchor + self.max_ahead_ns:
+            detail = f"{ns * 1e-9:.4f} s, more than {self.max_ahead_ns * 1e-9:g} s after {anchor * 1e-9:.4f} s"
             self.rejections.refuse(topo.CLOCK_TOPIC.name, "future", detail)
             return
         if ns < self.last_clock:
@@ -71,9 +74,10 @@ class ReferenceLogic(SampleLogic):
             if start in self._sent:
                 self.p_ref.publish(self._sent[start])
             return
-        if self.last_clock >= 0:
-            self.gap = max(self.gap, ns - self.last_clock)  # bounded by max_ahead_samples, above
+        if self.last_clock >= 0:  # bounded by max_ahead_samples: a jump after a gap makes no burst of windows
+            self.gap = max(self.gap, min(ns - self.last_clock, self.max_ahead_ns))
         self.last_clock = ns
+        self.note_taken(ns)
         self.step()
 
     def window(self, start_ns: int) -> JointTrajectory:
@@ -105,8 +109,8 @@ class ReferenceGenerator(SuiteNode):
     def __init__(self) -> None:
         super().__init__(topo.REFERENCE)
         reference = make_reference(self.ctl_settings.reference, self.layout, initial_task_pose(self.model))
-        self.wire(
-            ReferenceLogic(
-                self.layout, reference, self.Ts_ns, self.params["window_every"], self.params["lookahead"], self.pub
-            )
+        logic = ReferenceLogic(
+            self.layout, reference, self.Ts_ns, self.params["window_every"], self.params["lookahead"], self.pub
         )
+        logic.follows_wall = self.mode == "realtime"  # its /clock runs with the wall clock then
+        self.wire(logic)
