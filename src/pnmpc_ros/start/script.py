@@ -36,6 +36,7 @@ from .. import ensure_ros_environment
 from ..argtypes import add_dds_options, apply_dds_options, non_negative_float
 from ..errors import SuiteError
 from ..lifeline import ERROR_FD_VAR, STOP_SIGNALS, child_env
+from ..sched import set_fifo_priority
 from ..wiring import topology as topo
 from ..wiring.topology import NODES, PLANT
 
@@ -114,6 +115,11 @@ RECORDER_GRACE_S = 10.0  # writing the rest of the queue and the summary
 
 #: SCHED_FIFO priority of the recorder in realtime mode (config/suite.yaml gives the nodes 50-80).
 RECORDER_REALTIME_PRIORITY = 40
+#: ... and of this script itself (its monitor and the Ctrl-C it must act on): below every node
+#: and the recorder, above every process on the normal scheduler. A realtime loop beyond the
+#: cores leaves the normal scheduler next to nothing; the script was seen not to act on a Ctrl-C
+#: for a minute then.
+SCRIPT_REALTIME_PRIORITY = 30
 
 
 def recorded_topics(nodes: Sequence[str], arm_names: tuple[str, ...] = ("left", "right")) -> list[str]:
@@ -518,6 +524,10 @@ def _run(
     from .monitor import Monitor
 
     suite = Suite(args)
+    if args.mode == "realtime":  # before rclpy starts its threads; the nodes do not inherit it
+        refused = set_fifo_priority(SCRIPT_REALTIME_PRIORITY, reset_on_fork=True)
+        if refused and not args.quiet:
+            print(f"pnmpc start: SCHED_FIFO refused ({refused}); the script runs on the normal scheduler", flush=True)
     # Our own SIGINT/SIGTERM/SIGHUP handling (Stop): rclpy's would shut the context down under the
     # monitor's thread and leave the nodes running.
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
