@@ -302,10 +302,11 @@ class Suite:
         goes last, so that it has every message the nodes sent."""
         self._stop({n: p for n, p in self.procs.items() if n != RECORDER}, grace_s)
         if RECORDER in self.procs:
-            if grace_s > DEATH_GRACE_S:  # a clean stop: the last messages in flight, then the summary
+            if grace_s > DEATH_GRACE_S:  # a clean stop: the last messages in flight
                 time.sleep(0.3)
-                grace_s = max(grace_s, RECORDER_GRACE_S)
-            self._stop({RECORDER: self.procs[RECORDER]}, grace_s)
+            # After a fault too the bag is finished (its last chunk, the summary): the nodes are
+            # stopped already, so the recorder's time delays nothing.
+            self._stop({RECORDER: self.procs[RECORDER]}, max(grace_s, RECORDER_GRACE_S))
         if self.killed and grace_s > DEATH_GRACE_S:
             print(f"pnmpc start: killed {', '.join(self.killed)}: not stopped within {grace_s:g} s", file=sys.stderr)
         for fd in self._error_pipes.values():

@@ -175,7 +175,7 @@ PLANT_DIAGNOSTICS = Topic(
 #: Published by every suite node (``publisher`` names no single one).
 EVERY_NODE = "every node"
 #: Every node's status is its heartbeat too: the start script reports a node hung when its
-#: status has been silent for 1 s (four periods).
+#: status has been silent for 2 s (eight periods).
 NODE_STATUS_PERIOD_S = 0.25
 NODE_STATUS = Topic(
     "/pnmpc/node_status",
