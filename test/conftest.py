@@ -426,3 +426,25 @@ def variant(robot_yaml: dict, n_arms: int) -> dict:
     else:
         raise ValueError(n_arms)
     return data
+
+
+def zero_input_drift(model: RobotModel, plant: Any, duration_s: float = 10.0, seed: int = 7) -> tuple[Any, list[float]]:
+    """``plant`` under zero input from the model's initial pose and a random velocity: the run,
+    and the worst relative drift of kinetic energy, linear and angular momentum (world)."""
+    from plant_sim.runner import random_initial_velocity, run, zero_controller
+    from pnmpc_core.model import kinetic_energy, momentum_world
+
+    ws = model.create_workspace()
+    q0, _ = model.initial_state()
+    v0 = random_initial_velocity(model.layout.n_v, seed=seed)
+    plant.reset(q0, v0)
+    traj = run(plant, zero_controller(model.layout.n_v), duration_s=duration_s, control_period_s=0.01)
+    E0 = kinetic_energy(model, ws, q0, v0)
+    L0, H0 = momentum_world(model, ws, q0, v0)
+    worst = [0.0, 0.0, 0.0]
+    for q, v in zip(traj.q, traj.v, strict=True):
+        L, H = momentum_world(model, ws, q, v)
+        worst[0] = max(worst[0], abs(kinetic_energy(model, ws, q, v) - E0) / E0)
+        worst[1] = max(worst[1], np.linalg.norm(L - L0) / np.linalg.norm(L0))
+        worst[2] = max(worst[2], np.linalg.norm(H - H0) / np.linalg.norm(H0))
+    return traj, worst

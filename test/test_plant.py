@@ -7,7 +7,7 @@ import re
 import numpy as np
 import pytest
 
-from conftest import CONFIG, write_yaml
+from conftest import CONFIG, write_yaml, zero_input_drift
 from plant_sim.errors import PlantError
 from plant_sim.plant import (
     ContactSettings,
@@ -19,7 +19,7 @@ from plant_sim.plant import (
 )
 from plant_sim.runner import random_initial_velocity, run, zero_controller
 from pnmpc_core.errors import PnmpcError
-from pnmpc_core.model import RobotModel, kinetic_energy, momentum_world
+from pnmpc_core.model import RobotModel
 
 
 def _plant(model: RobotModel, **kw) -> Plant:
@@ -28,19 +28,8 @@ def _plant(model: RobotModel, **kw) -> Plant:
 
 def test_zero_input_conserves_momentum_and_energy_for_ten_seconds(model: RobotModel) -> None:
     plant = _plant(model, contact=ContactSettings(enabled=False))
-    ws = model.create_workspace()
+    traj, worst = zero_input_drift(model, plant)
     q0, _ = model.initial_state()
-    v0 = random_initial_velocity(model.layout.n_v, seed=7)
-    plant.reset(q0, v0)
-    traj = run(plant, zero_controller(model.layout.n_v), duration_s=10.0, control_period_s=0.01)
-    E0 = kinetic_energy(model, ws, q0, v0)
-    L0, H0 = momentum_world(model, ws, q0, v0)
-    worst = [0.0, 0.0, 0.0]
-    for q, v in zip(traj.q, traj.v, strict=True):
-        L, H = momentum_world(model, ws, q, v)
-        worst[0] = max(worst[0], abs(kinetic_energy(model, ws, q, v) - E0) / E0)
-        worst[1] = max(worst[1], np.linalg.norm(L - L0) / np.linalg.norm(L0))
-        worst[2] = max(worst[2], np.linalg.norm(H - H0) / np.linalg.norm(H0))
     assert traj.t[-1] == pytest.approx(10.0)
     assert max(worst) <= 1e-6, worst
     # and the robot really moved (the test is not vacuous)

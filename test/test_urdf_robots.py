@@ -15,13 +15,11 @@ import pinocchio as pin
 import pytest
 import yaml
 
-from conftest import CONFIG, random_state, write_yaml
+from conftest import CONFIG, random_state, write_yaml, zero_input_drift
 from plant_sim.plant import ContactSettings, Plant, PlantSettings
-from plant_sim.runner import run, zero_controller
-from plant_sim.scenario.closed_loop import random_initial_velocity
 from pnmpc_core.description import load_robot_description
 from pnmpc_core.errors import PnmpcError
-from pnmpc_core.model import RobotModel, ee_positions, kinetic_energy, momentum_world
+from pnmpc_core.model import RobotModel, ee_positions
 from pnmpc_core.task_space import task_dynamics
 from pnmpc_core.urdf import build_urdf
 from pnmpc_core.urdf_import import plant_urdf, resolve_uri
@@ -180,19 +178,8 @@ def test_six_dof_arm_alone_has_no_null_space(tmp_path) -> None:
 def test_zero_input_conserves_momentum_and_energy_of_two_pandas_for_ten_seconds() -> None:
     model = RobotModel.from_yaml(EXAMPLE)
     plant = _plant(model)
-    ws = model.create_workspace()
+    traj, worst = zero_input_drift(model, plant)
     q0, _ = model.initial_state()
-    v0 = random_initial_velocity(model.layout.n_v, seed=7)
-    plant.reset(q0, v0)
-    traj = run(plant, zero_controller(model.layout.n_v), duration_s=10.0, control_period_s=0.01)
-    E0 = kinetic_energy(model, ws, q0, v0)
-    L0, H0 = momentum_world(model, ws, q0, v0)
-    worst = [0.0, 0.0, 0.0]
-    for q, v in zip(traj.q, traj.v, strict=True):
-        L, H = momentum_world(model, ws, q, v)
-        worst[0] = max(worst[0], abs(kinetic_energy(model, ws, q, v) - E0) / E0)
-        worst[1] = max(worst[1], np.linalg.norm(L - L0) / np.linalg.norm(L0))
-        worst[2] = max(worst[2], np.linalg.norm(H - H0) / np.linalg.norm(H0))
     assert traj.t[-1] == pytest.approx(10.0)
     assert max(worst) <= 1e-6, worst
     assert np.linalg.norm(traj.q[-1][7:] - q0[7:]) > 0.5  # the arms really moved
