@@ -236,6 +236,18 @@ def test_the_shipped_spec_samples_every_imperfection(model: RobotModel) -> None:
     assert len(settings.perturbation.bodies) == len(model.description.joint_names()) + 2  # links, base, payload
 
 
+def _cpu_s(pid: int, window_s: float) -> float:
+    """CPU seconds (user and system) process ``pid`` used over the next ``window_s`` seconds."""
+
+    def used() -> float:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+    before = used()
+    time.sleep(window_s)
+    return used() - before
+
+
 def test_a_worker_that_dies_is_recorded_in_its_row_and_the_campaign_goes_on(procs, tmp_path) -> None:
     spec = write_yaml(
         tmp_path / "spec.yaml",
@@ -253,8 +265,14 @@ def test_a_worker_that_dies_is_recorded_in_its_row_and_the_campaign_goes_on(proc
         assert time.monotonic() < deadline, "no cluster in 300 s"
         time.sleep(0.05)
     assert len(workers()) == 2
-    time.sleep(1.0)  # into the first runs (each takes ~0.5-2 s of wall)
-    os.kill(workers()[0], signal.SIGKILL)
+    # Killed while it runs a run: Dask records KilledWorker only for a task the worker was
+    # processing (a worker killed between runs takes none with it). A worker in a run is on a CPU
+    # (each run is ~1-2 s of it), an idle one hardly: kill it once busy for two 0.1 s in a row.
+    victim = workers()[0]
+    while _cpu_s(victim, 0.1) < 0.05 or _cpu_s(victim, 0.1) < 0.05:
+        assert campaign.poll() is None, campaign.stderr
+        assert time.monotonic() < deadline, "the worker never ran a run"
+    os.kill(victim, signal.SIGKILL)
     assert campaign.wait(300) == 0, campaign.stderr
     rows = _rows(out)
     assert len(rows) == 4

@@ -139,7 +139,11 @@ def _run(procs: Any, out: Path, *args: str, fuzz: Path | None) -> tuple[int, str
     suite = procs.start(cmd)
     if fuzz is None:
         return suite.wait(300), suite.stderr, ""
-    suite.wait_line("fallbacks", 90)  # the loop runs: every node has handled a sample, time has begun
+    # The loop runs: every node has handled a sample, time has begun. (The status line is printed
+    # before that too, "fallbacks 0 of 0": a node that has handled nothing takes its first sample
+    # from whoever sends one, docs/reliability.md.)
+    while not re.search(r"fallbacks \d+ of [1-9]", suite.wait_line("fallbacks", 90)):
+        pass
     fuzzer = procs.start([sys.executable, str(HELPERS / "fuzz_pub.py"), str(fuzz)], env=_env())
     fuzzer.wait_line("published", 300)
     return suite.interrupt(60), suite.stderr, fuzzer.stdout

@@ -550,8 +550,12 @@ def test_an_intruders_valid_commands_are_refused_counted_under_its_name_and_chan
     suite = _start(procs, domain_id, "--duration", "1", "--quiet", "--force", "--out", str(out), "--record", str(bag))
     assert suite.wait(timeout=300) == 0, suite.stderr
     assert intruder.interrupt(timeout=30) == 0, intruder.stderr
-    sent = json.loads(intruder.stdout.splitlines()[-1])["commands_sent"]
-    assert sent >= 400, sent  # it answered (nearly) every sample of the run
+    said = json.loads(intruder.stdout.splitlines()[-1])
+    sent, first = said["commands_sent"], said["first_ns"] // 2_000_000
+    # The plant waits for its own readers, not for the intruder, which may match its writer some
+    # samples into the run (up to 0.33 s seen): from its first sample on, it answered every one.
+    assert 0 <= first <= 300, said  # in the loop for 0.4 s of the run at least
+    assert sent >= 0.95 * (said["last_ns"] // 2_000_000 - first + 1), said
     with np.load(clean_run / "trajectory.npz") as a, np.load(out / "trajectory.npz") as b:
         # Compared where both recordings hold the sample: the start script's own recording may
         # miss a few on a loaded machine (it says how many are incomplete); the plant misses none.
@@ -570,12 +574,12 @@ def test_an_intruders_valid_commands_are_refused_counted_under_its_name_and_chan
     for n in (topo.PLANT, topo.PROCESS):
         stamp, values = _last_status(bag, n)
         refused[n] = sum(int(v) for k, v in values.items() if k.startswith(prefix))
-        handled[n] = stamp // 2_000_000
+        handled[n] = stamp // 2_000_000 - first  # since the intruder's first command
         assert handled[n] >= 100, (n, stamp)
         assert refused[n] >= 0.9 * handled[n], (n, refused[n], handled[n])
         assert int(values.get(f"rejected {topo.COMMAND.name} {reason}", 0)) >= 1, values  # under its name
     _report(
-        f"intruder {name!r}: {sent} valid max-torque commands over a 1 s lockstep run; refused "
+        f"intruder {name!r}: {sent} valid max-torque commands over a 1 s lockstep run (from sample {first}); refused "
         f"(plant {refused[topo.PLANT]} of {handled[topo.PLANT]} samples, process model {refused[topo.PROCESS]} "
         f"of {handled[topo.PROCESS]}, as {reason!r}); "
         f"trajectory equal to a clean run's over {len(common)} samples (max ee difference {err:.1e} m, torques "

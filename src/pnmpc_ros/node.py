@@ -112,6 +112,7 @@ def main(argv: list[str] | None = None, stop: StopRequest | None = None) -> int:
         while rclpy.ok() and not stop.event.is_set():
             executor.spin_once(timeout_sec=node.spin_timeout())
             node.poll()
+            node.heartbeat()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except RuntimeError:

@@ -30,6 +30,7 @@ import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.duration import Duration
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
@@ -136,11 +137,15 @@ def intrude(node: Node, seconds: float, stop: list[int]) -> dict[str, object]:
             cmd.publish(command_msg(model.layout, ns, model.torque_limits))
 
     node.create_subscription(JointState, topo.JOINT_STATES.name, on_sample, topo.JOINT_STATES.qos)
+    # The events executor, as the nodes have: the single-threaded one (~0.2 ms a message) fell
+    # more than the writers' 100 samples behind the lockstep loop on a loaded machine.
+    executor = EventsExecutor()
+    executor.add_node(node)
     print("bad_pub up", flush=True)
     t0 = time.monotonic()
     while not stop and time.monotonic() - t0 < seconds:
-        rclpy.spin_once(node, timeout_sec=0.05)
-    return {"commands_sent": len(seen)}
+        executor.spin_once(timeout_sec=0.05)
+    return {"commands_sent": len(seen), "first_ns": min(seen, default=-1), "last_ns": max(seen, default=-1)}
 
 
 def main() -> None:

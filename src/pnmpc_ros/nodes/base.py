@@ -373,10 +373,12 @@ class SuiteNode(Node):
         self.Ts = self.ctl_settings.sample_time_s
         self.Ts_ns = m.stamp_ns(self.Ts)
         self._counted: dict[str, CountingPublisher] = {}
-        self._p_status = self.create_publisher(DiagnosticArray, topo.NODE_STATUS.name, topo.NODE_STATUS.qos)
+        self._p_status = self.create_publisher(
+            DiagnosticArray, topo.NODE_STATUS.name, topo.NODE_STATUS.qos_for(self.mode)
+        )
         self.authority = CommandAuthority.from_env()  # the start script's key, if it gave one
         self._publishers_seen: tuple[float, str] = (-math.inf, "")
-        self.create_timer(topo.NODE_STATUS_PERIOD_S, self.publish_status, clock=self.wall)
+        self._status_due = -math.inf  # monotonic time of the next status (see heartbeat)
 
     def pub(self, topic: topo.Topic) -> CountingPublisher:
         """The publisher of ``topic``, with its type and QoS from the topology (a PublisherFactory)."""
@@ -432,6 +434,16 @@ class SuiteNode(Node):
             vals += [("rejected", self.logic.rejections.total), *self.logic.rejections.values()]
             level = 1 if self.logic.rejections.total else 0
         self._p_status.publish(m.diagnostics_msg(done, self.get_name(), level, "publication counts", vals))
+
+    def heartbeat(self) -> None:
+        """The status, every NODE_STATUS_PERIOD_S, sent by the spin loop itself: the start script
+        takes it as proof that the loop turns. An executor timer fires on a thread of its own,
+        which a loop busy at SCHED_FIFO on both cores starved for seconds (the start script then
+        said hung of a node that was working)."""
+        now = time.monotonic()
+        if now >= self._status_due:
+            self._status_due = now + topo.NODE_STATUS_PERIOD_S
+            self.publish_status()
 
     def spin_timeout(self) -> float:
         """How long the spin loop may wait for work before calling :meth:`poll`."""

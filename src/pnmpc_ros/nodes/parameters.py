@@ -11,6 +11,7 @@ Ranges that a config file also sets (the horizon, the weights and gains) are the
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -85,6 +86,14 @@ class Param:
         if self.check is not None and not self.check.ok(value, ctx):
             raise ParameterError(f"parameter {self.name}: must be {self.check.message(ctx, value)}, got {show(value)}")
         return value
+
+
+_NODE_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
+
+
+def names(value: str) -> list[str]:
+    """The node names of a comma-separated parameter ("" is none)."""
+    return [n.strip() for n in value.split(",")] if value.strip() else []
 
 
 def _int_range(lo: int, hi: int | None = None) -> Check:
@@ -202,6 +211,14 @@ PLANT: tuple[Param, ...] = (
         0,
         "publish the first sample only once /joint_states has this many subscriptions",
         check=_int_range(0, 1000),
+    ),
+    Param(
+        "wait_for_readers",
+        str,
+        "",
+        "publish the first sample only once each of these nodes (comma-separated names) subscribes to "
+        "/joint_states: a count alone is met by any other subscriber",
+        check=Check("comma-separated ROS node names", lambda v, _c: all(_NODE_NAME.fullmatch(n) for n in names(v))),
     ),
     Param(
         "wait_for_node",

@@ -36,6 +36,7 @@ from ..wiring import messages as m
 from ..wiring import topology as topo
 from ..wiring.graph import subscribed_by
 from .base import HISTORY, RESEND_S, TICK_S, Logger, Publisher, PublisherFactory, Rejections, SampleLogic, SuiteNode
+from .parameters import names
 
 
 @dataclass(frozen=True)
@@ -657,13 +658,13 @@ class PlantSimulator(SuiteNode):
         if self.mode == "lockstep":
             self.start_stepping()
         self.create_timer(HOUSEKEEPING_S, self.plant_logic.housekeeping, clock=self.wall)
-        self._status_at = time.monotonic()
 
     def _readers_there(self) -> bool:
         """Every reader the start script asked for is subscribed: nobody misses the first sample."""
         p = self.params
         return (
             self._counted[topo.JOINT_STATES.name].get_subscription_count() >= p["wait_for_subscribers"]
+            and all(subscribed_by(self, n, [topo.JOINT_STATES.name]) for n in names(p["wait_for_readers"]))
             and (not p["wait_for_node"] or subscribed_by(self, p["wait_for_node"], self._counted))
             and (not p["wait_for_clock_node"] or subscribed_by(self, p["wait_for_clock_node"], [topo.CLOCK_TOPIC.name]))
         )
@@ -673,10 +674,3 @@ class PlantSimulator(SuiteNode):
 
     def poll(self) -> None:
         self.plant_logic.poll()
-        if self.plant_logic.servo is not None:
-            # Split mode's loop is busy most of each tick and can starve the node's timers: its
-            # status (which the start script watches for a hung node) goes out from here too.
-            now = time.monotonic()
-            if now - self._status_at >= topo.NODE_STATUS_PERIOD_S:
-                self._status_at = now
-                self.publish_status()

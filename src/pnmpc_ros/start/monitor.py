@@ -283,7 +283,7 @@ class Monitor(Node):
     ) -> None:
         """Watch the nodes ``expected`` (started here; ``sched`` reads their scheduler figures) and
         every other suite node it sees; with a ``model``, also record the run to write it (--out)."""
-        super().__init__("pnmpc_start_monitor")
+        super().__init__(topo.START_MONITOR)
         self.expected = expected
         self.liveness = Liveness(expected, sched=sched)
         self._clock_ns = 0
@@ -307,7 +307,7 @@ class Monitor(Node):
             DiagnosticArray, topo.DIAGNOSTICS.name, self._on_diag, topo.DIAGNOSTICS.qos_for(mode), raw=True
         )
         self.create_subscription(
-            DiagnosticArray, topo.NODE_STATUS.name, self._on_status, topo.NODE_STATUS.qos, raw=True
+            DiagnosticArray, topo.NODE_STATUS.name, self._on_status, topo.NODE_STATUS.qos_for(mode), raw=True
         )
         self.create_subscription(
             DiagnosticArray, topo.START_STATUS.name, self._on_start_status, topo.START_STATUS.qos, raw=True

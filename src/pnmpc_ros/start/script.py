@@ -134,8 +134,11 @@ def node_overrides(name: str, args: argparse.Namespace) -> dict[str, object]:
         values["duration_s"] = float(args.duration)
         # Start the loop once every suite node that reads the samples, this script's monitor when
         # it records (--out) and the recorder are matched: nobody misses the first samples.
-        readers = len(topo.JOINT_STATES.subscribers) if set(args.nodes) != {PLANT} else 0
-        values["wait_for_subscribers"] = readers + bool(args.out) + bool(args.record)
+        # By name as well as by count: any other subscriber (a tool, an intruder) counts too.
+        readers = [*topo.JOINT_STATES.subscribers] if set(args.nodes) != {PLANT} else []
+        readers += [topo.START_MONITOR] if args.out else []
+        values["wait_for_subscribers"] = len(readers) + bool(args.record)
+        values["wait_for_readers"] = ",".join(readers)
         if args.record:
             values["wait_for_node"] = topo.RECORDER
         if topo.REFERENCE in args.nodes:  # its windows follow /clock: it must not miss the first one

@@ -26,6 +26,10 @@ LATEST = _keep_last(1, ReliabilityPolicy.BEST_EFFORT, DurabilityPolicy.VOLATILE)
 LATCHED = _keep_last(1, ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL)
 #: /clock as rclpy's time source expects it.
 CLOCK = _keep_last(1, ReliabilityPolicy.BEST_EFFORT, DurabilityPolicy.VOLATILE)
+#: Realtime mode's heartbeats: a reliable reader holds back every message after a lost one until
+#: the writer's next heartbeat repairs the gap (up to seconds), and a heartbeat that late is a
+#: false alarm. Lost, the next comes a period later.
+HEARTBEAT = _keep_last(10, ReliabilityPolicy.BEST_EFFORT, DurabilityPolicy.VOLATILE)
 
 
 @dataclass(frozen=True)
@@ -37,21 +41,26 @@ class Topic:
     qos: QoSProfile
     description: str
     subscribers: tuple[str, ...] = ()  # suite nodes only; users and the recorder may add more
+    realtime_qos: QoSProfile | None = None  # in realtime mode instead of ``qos``
 
     def qos_for(self, mode: str) -> QoSProfile:
         """Reliable sample topics become keep-latest best effort in realtime mode."""
+        if mode == "realtime" and self.realtime_qos is not None:
+            return self.realtime_qos
         return LATEST if (mode == "realtime" and self.qos is RELIABLE and self.rate == SAMPLE) else self.qos
 
     @property
     def qos_name(self) -> str:
-        name = {
+        names = {
             id(RELIABLE): "reliable, keep last 100",
             id(LATCHED): "reliable, transient local, keep last 1",
             id(CLOCK): "best effort, keep last 1",
             id(LATEST): "best effort, keep last 1",
-        }[id(self.qos)]
+            id(HEARTBEAT): "best effort, keep last 10",
+        }
+        name = names[id(self.qos)]
         if self.qos_for("realtime") is not self.qos:
-            name += " (realtime mode: best effort, keep last 1)"
+            name += f" (realtime mode: {names[id(self.qos_for('realtime'))]})"
         return name
 
 
@@ -62,6 +71,7 @@ CONTROLLER = "pnmpc_controller"
 REFERENCE = "reference_generator"
 NODES: tuple[str, ...] = (PLANT, PROCESS, KINEMATICS, CONTROLLER, REFERENCE)
 RECORDER = "pnmpc_recorder"  # not a suite node: `pnmpc record`, started by `pnmpc start --record`
+START_MONITOR = "pnmpc_start_monitor"  # not a suite node: the start script's own, which records --out
 
 SAMPLE = "every control sample (500 Hz)"
 
@@ -184,6 +194,7 @@ NODE_STATUS = Topic(
     "4 Hz (wall), per node",
     RELIABLE,
     "per node: how many messages it has published on each of its topics, and refused on each (per reason)",
+    realtime_qos=HEARTBEAT,
 )
 ROBOT_DESCRIPTION = Topic(
     "/robot_description",
