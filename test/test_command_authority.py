@@ -54,6 +54,31 @@ def test_a_command_altered_unsigned_or_signed_with_another_key_is_refused(comman
     assert why == ("not signed" if change == "unsigned" else "signed with another key, or altered")
 
 
+@pytest.mark.parametrize("change", ["none", "du", "bias", "time", "point", "topic"])
+def test_a_plan_verifies_only_as_signed_for_its_topic(model, change: str) -> None:
+    """Split mode's plans are signed like commands: every value and time of every point, and the
+    topic (a code made for /pnmpc/command or /servo/command is no good on /pnmpc/plan)."""
+    from pnmpc_core.plan import Plan
+
+    n = model.layout.n_task
+    plan = Plan(t=0.01, sample_time_s=0.002, blocking=(1, 3, 6), du=np.full((3, n), 0.01), a_b=np.zeros(n))
+    auth = CommandAuthority(bytes.fromhex(new_key()))
+    msg = auth.sign(m.plan_msg(model.layout, plan), topo.PLAN.name)
+    topic = topo.PLAN.name
+    if change == "du":
+        msg.points[2].effort = [np.nextafter(msg.points[2].effort[0], 1.0), *msg.points[2].effort[1:]]
+    elif change == "bias":
+        msg.points[0].accelerations = [*msg.points[0].accelerations[:-1], 1e-9]
+    elif change == "time":
+        msg.points[1].time_from_start.nanosec += 2_000_000
+    elif change == "point":
+        msg.points = msg.points[:-1]
+    elif change == "topic":
+        topic = topo.SERVO_COMMAND.name
+    assert msg.header.frame_id.startswith(topo.WORLD_FRAME + "#mac=")
+    assert auth.verify(msg, topic) == ("" if change == "none" else "signed with another key, or altered")
+
+
 def test_without_a_key_nothing_is_signed_and_everything_passes(command) -> None:
     auth = CommandAuthority.from_env({})
     assert not auth.enabled

@@ -24,10 +24,12 @@ from pnmpc_core.servo import Servo
 from pnmpc_ros.nodes.parameters import CONTROLLER, ParameterError
 from pnmpc_ros.nodes.plant_simulator import PlantLogic, PlantLoopSettings
 from pnmpc_ros.nodes.pnmpc_controller import ControllerLogic, check_split_mode, controller_settings
-from pnmpc_ros.start.script import _node_command, build_parser, node_overrides
+from pnmpc_ros.nodes.process_model import ProcessModelLogic
+from pnmpc_ros.start.script import _node_command, build_parser, node_overrides, recorded_topics
 from pnmpc_ros.start.script import main as start_main
 from pnmpc_ros.wiring import messages as m
 from pnmpc_ros.wiring import topology as topo
+from pnmpc_ros.wiring.authority import CommandAuthority, new_key
 
 TS = 0.002
 TS_NS = 2_000_000
@@ -156,6 +158,62 @@ def test_plant_servo_tick_publishes_the_sample_then_applies_the_servo_without_wa
     assert int(values["servo_fallbacks"]) == 3
 
 
+def test_with_the_runs_key_the_servo_takes_only_the_controllers_signed_plans_and_signs_what_it_applies(
+    model, settings
+) -> None:
+    """Split mode's authority: a plan unsigned, signed with another key or as another topic's
+    message is refused as unauthorised (it would steer the robot as a command would); the servo's
+    commands go out signed for /servo/command, and the process model takes no other."""
+    pub, clock = Sent(), Clockwork()
+    plant = _plant_logic(model, settings, pub, clock)
+    key = bytes.fromhex(new_key())
+    plant.authority = CommandAuthority(key)
+    handler = {t.name: h for t, h in plant.handlers()}[topo.PLAN.name]
+    n = model.layout.n_task
+
+    def plan_at(k: int) -> Any:
+        return m.plan_msg(
+            model.layout,
+            Plan(t=k * TS, sample_time_s=TS, blocking=(1, 3, 6), du=np.full((3, n), 0.01), a_b=np.zeros(n)),
+        )
+
+    for _ in range(2):
+        plant.poll()
+        clock.t += TS
+    handler(plan_at(0))  # unsigned
+    handler(CommandAuthority(bytes.fromhex(new_key())).sign(plan_at(0), topo.PLAN.name))  # another key
+    handler(plant.authority.sign(plan_at(0), topo.COMMAND.name))  # this key, as a command's code
+    altered = plant.authority.sign(plan_at(0), topo.PLAN.name)
+    altered.points[1].effort = [*altered.points[1].effort[:-1], 0.02]
+    handler(altered)
+    assert plant.servo is not None
+    assert plant.servo.plans == 0
+    assert plant.rejections.counts == {(topo.PLAN.name, "unauthorised"): 4}
+    handler(plant.authority.sign(plan_at(1), topo.PLAN.name))
+    assert plant.servo.plans == 1
+    plant.poll()
+    applied = pub.sent[topo.SERVO_COMMAND.name]
+    assert all(plant.authority.verify(c, topo.SERVO_COMMAND.name) == "" for c in applied)
+    assert all(plant.authority.verify(c, topo.COMMAND.name) != "" for c in applied)
+
+    process = ProcessModelLogic(model, TS, "realtime", Sent(), servo=True)
+    process.authority = CommandAuthority(key)
+    take = {t.name: h for t, h in process.handlers()}[topo.SERVO_COMMAND.name]
+    take(m.command_msg(model.layout, 0, np.ones(model.layout.n_v)))  # unsigned: an intruder's
+    take(applied[0])
+    assert process.rejections.counts == {(topo.SERVO_COMMAND.name, "unauthorised"): 1}
+    assert process.cmd.get(0) is applied[0]
+
+
+def test_record_in_split_mode_records_the_plan_and_the_servos_topics() -> None:
+    """--record waits for the recorder to subscribe to every recorded topic: in split mode the
+    controller publishes no /pnmpc/command, and waiting for it held the start for a minute."""
+    topics = recorded_topics(list(topo.NODES), split=True)
+    assert {topo.PLAN.name, topo.SERVO_COMMAND.name, topo.SERVO_DIAGNOSTICS.name} <= set(topics)
+    assert topo.COMMAND.name not in topics
+    assert topo.COMMAND.name in recorded_topics(list(topo.NODES))
+
+
 def test_plant_refuses_split_mode_in_lockstep(model, settings) -> None:
     plant = Plant(model.description, load_plant_settings(CONFIG / "plant.yaml"), joint_order=model.layout.joint_names)
     with pytest.raises(PnmpcError, match="realtime mode only"):
@@ -239,3 +297,50 @@ def test_realtime_split_mode_run_completes_and_its_diagnostics_carry_the_plan_ag
         assert key in servo, key
     assert float(servo["t"]) == pytest.approx(3.0, abs=0.01)  # the status at the run's end
     assert float(plant["tracking_rms_m"]) > 0  # the plant measured its truth after t = 2 s
+
+
+@pytest.mark.dds
+def test_an_intruders_plans_are_refused_in_split_mode_and_the_servo_tracks_as_without_them(
+    procs: Procs, tmp_path
+) -> None:
+    """Split mode's plan steers the robot as a command does: an intruder that answers every
+    sample with a plan newer than the controller's, pushing hard, has every plan refused (not
+    signed with the run's key), and the servo's tracking is that of a run without it. At 250 Hz,
+    which this machine keeps: at 500 Hz a process on the normal scheduler saw 9 samples in 3 s."""
+    import yaml
+
+    ctl = yaml.safe_load((CONFIG / "controller.yaml").read_text())
+    ctl["sample_time_s"] = 0.004
+    (tmp_path / "controller.yaml").write_text(yaml.safe_dump(ctl, sort_keys=False))
+    params = yaml.safe_load((CONFIG / "suite.yaml").read_text())
+    params["/**"]["ros__parameters"].update(controller_config=str(tmp_path / "controller.yaml"), max_ahead_samples=25)
+    (tmp_path / "suite.yaml").write_text(yaml.safe_dump(params))
+    helper = Path(__file__).parent / "helpers" / "bad_pub.py"
+    rms = {}
+    for case in ("clean", "intruded"):
+        domain_id = domain(13)
+        out = tmp_path / f"{case}.json"
+        listener = procs.start([sys.executable, LISTENER, out, "--seconds", "120"], env=ros_env(domain_id))
+        listener.wait_line("listener up", 60)
+        intruder = None
+        if case == "intruded":
+            bad = [sys.executable, str(helper), "intrude-plans", "--sample-time", "0.004"]
+            intruder = procs.start(bad, env=ros_env(domain_id))
+            intruder.wait_line("bad_pub up", 60)
+        cmd = [PNMPC, "start", "--domain-id", str(domain_id), "--localhost-only", "--mode", "realtime", "--servo"]
+        suite = procs.start([*cmd, "--params-file", str(tmp_path / "suite.yaml"), "--duration", "3", "--quiet"])
+        assert suite.wait(timeout=150) == 0, suite.stderr
+        assert listener.interrupt(timeout=30) == 0, listener.stderr
+        plant = json.loads(out.read_text())["last"][topo.PLANT]
+        rms[case] = float(plant["tracking_rms_m"])
+        if intruder is not None:
+            assert intruder.interrupt(timeout=30) == 0, intruder.stderr
+            sent = json.loads(intruder.stdout.splitlines()[-1])["plans_sent"]
+            refused = {k: int(v) for k, v in plant.items() if k.startswith(f"rejected {topo.PLAN.name} unauthorised")}
+            print(f"intruder: {sent} plans sent; the plant refused {refused}; tracking RMS {rms}")
+            assert sent >= 150, sent  # 275-582 seen
+            assert sum(refused.values()) >= 0.5 * sent, refused  # best effort, keep last 1: some never arrive
+            assert refused.get(f"rejected {topo.PLAN.name} unauthorised (intruder)", 0) >= 1, refused
+    # Taken (the check switched off by hand), its plans (du 50 at every sample) made the RMS 5.5 mm
+    # against 0.038 mm. Refused: a clean run's tracking, within its run-to-run spread.
+    assert 0 < rms["intruded"] <= 3 * rms["clean"] + 1e-4, rms

@@ -14,6 +14,9 @@ python bad_pub.py intrude [--name NODE] [--seconds S]
     An intruder, as node NODE ("intruder" by default; it may take the controller's name): for
     every new /joint_states stamp, a well-formed command with that stamp, every actuator at its
     limit (config/robot.yaml), sent at once, racing the controller. Until Ctrl-C or S seconds.
+python bad_pub.py intrude-plans [--name NODE] [--seconds S] [--sample-time TS]
+    Split mode's intruder: for every new /joint_states stamp, a well-formed plan stamped at it
+    (newer than the controller's), du = 50 on every task coordinate. Until Ctrl-C or S seconds.
 
 Prints "bad_pub up" once its publishers are matched (clock-diag) or subscribed (answer-samples);
 at the end, one JSON line: what it sent, and the newest /plant/diagnostics values it saw.
@@ -35,6 +38,7 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
 
 import pnmpc_ros  # noqa: F401  (the ROS environment, before rclpy loads its types)
 from pnmpc_ros.wiring import topology as topo
@@ -148,22 +152,63 @@ def intrude(node: Node, seconds: float, stop: list[int]) -> dict[str, object]:
     return {"commands_sent": len(seen), "first_ns": min(seen, default=-1), "last_ns": max(seen, default=-1)}
 
 
+def intrude_plans(node: Node, seconds: float, stop: list[int], sample_time: float) -> dict[str, object]:
+    """Split mode's intruder: for every sample seen, a well-formed plan stamped at it (newer than
+    any the controller can have solved by then), pushing every task coordinate hard."""
+    from pathlib import Path
+
+    import numpy as np
+
+    from pnmpc_core.model import RobotModel
+    from pnmpc_core.plan import Plan
+    from pnmpc_ros.wiring.messages import plan_msg
+
+    model = RobotModel.from_yaml(Path(__file__).parents[2] / "config" / "robot.yaml")
+    n = model.layout.n_task
+    plans = node.create_publisher(JointTrajectory, topo.PLAN.name, topo.PLAN.qos_for("realtime"))
+    seen: set[int] = set()
+
+    def on_sample(msg: JointState) -> None:
+        ns = from_stamp(msg.header.stamp)
+        if ns not in seen:
+            seen.add(ns)
+            du = np.full((3, n), 50.0)
+            plans.publish(
+                plan_msg(
+                    model.layout,
+                    Plan(t=ns * 1e-9, sample_time_s=sample_time, blocking=(1, 3, 6), du=du, a_b=np.zeros(n)),
+                )
+            )
+
+    node.create_subscription(JointState, topo.JOINT_STATES.name, on_sample, topo.JOINT_STATES.qos_for("realtime"))
+    executor = EventsExecutor()
+    executor.add_node(node)
+    print("bad_pub up", flush=True)
+    t0 = time.monotonic()
+    while not stop and time.monotonic() - t0 < seconds:
+        executor.spin_once(timeout_sec=0.05)
+    return {"plans_sent": len(seen)}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("mode", choices=("clock-diag", "answer-samples", "intrude"))
+    ap.add_argument("mode", choices=("clock-diag", "answer-samples", "intrude", "intrude-plans"))
     ap.add_argument("--name", default="intruder")
     ap.add_argument("--rounds", type=int, default=20)
     ap.add_argument("--every", type=int, default=1)
     ap.add_argument("--seconds", type=float, default=120.0)
+    ap.add_argument("--sample-time", type=float, default=0.002, help="intrude-plans: the suite's, s")
     args = ap.parse_args()
     rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
     stop: list[int] = []
     signal.signal(signal.SIGINT, lambda *_: stop.append(1))
-    node = Node(args.name if args.mode == "intrude" else "test_bad_pub")
+    node = Node(args.name if args.mode.startswith("intrude") else "test_bad_pub")
     if args.mode == "clock-diag":
         result: dict[str, object] = dict(clock_diag(node, args.rounds, stop))
     elif args.mode == "intrude":
         result = intrude(node, args.seconds, stop)
+    elif args.mode == "intrude-plans":
+        result = intrude_plans(node, args.seconds, stop, args.sample_time)
     else:
         result = answer_samples(node, args.every, args.seconds, stop)
     print(json.dumps(result), flush=True)

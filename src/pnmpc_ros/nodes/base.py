@@ -146,10 +146,10 @@ class SampleLogic:
         self.follows_wall = mode == "realtime"
         self.wall: Callable[[], float] = time.monotonic
         self._wall_origin: tuple[int, float] | None = None
-        #: Signs or checks /pnmpc/command (open unless the node was given a key).
+        #: Signs or checks the signed topics (open unless the node was given a key).
         self.authority = CommandAuthority()
-        #: Who publishes /pnmpc/command besides the controller, as the graph says (for refusals).
-        self.other_command_publishers: Callable[[], str] = str
+        #: Who publishes a signed topic besides its rightful publisher, as the graph says (for refusals).
+        self.other_publishers: Callable[[topo.Topic], str] = lambda _topic: ""
 
     def wall_anchor_ns(self) -> int:
         """Realtime: where sim time has got by the wall clock since the first sample this node
@@ -166,15 +166,16 @@ class SampleLogic:
         if self.follows_wall and self._wall_origin is None:
             self._wall_origin = (ns, self.wall())
 
-    def unauthorised(self, msg: Any) -> tuple[str, str] | None:
-        """(reason, detail) when a command is not the controller's, else None. The reason names the
-        other publishers that the graph shows, so that refusals are counted under their names."""
-        why = self.authority.verify(msg)
+    def unauthorised(self, msg: Any, topic: topo.Topic = topo.COMMAND) -> tuple[str, str] | None:
+        """(reason, detail) when a message of a signed ``topic`` is not its rightful publisher's,
+        else None. The reason names the other publishers that the graph shows, so that refusals
+        are counted under their names."""
+        why = self.authority.verify(msg, topic.name)
         if not why:
             return None
-        others = self.other_command_publishers()
+        others = self.other_publishers(topic)
         reason = f"unauthorised ({others})" if others else "unauthorised"
-        return reason, f"{why}; other publishers of {topo.COMMAND.name}: {others or 'none seen'}"
+        return reason, f"{why}; other publishers of {topic.name}: {others or 'none seen'}"
 
     def handlers(self) -> list[tuple[topo.Topic, Callable[[Any], None]]]:
         """The topics this logic takes, each with the function that takes a message of it."""
@@ -377,7 +378,7 @@ class SuiteNode(Node):
             DiagnosticArray, topo.NODE_STATUS.name, topo.NODE_STATUS.qos_for(self.mode)
         )
         self.authority = CommandAuthority.from_env()  # the start script's key, if it gave one
-        self._publishers_seen: tuple[float, str] = (-math.inf, "")
+        self._publishers_seen: dict[str, tuple[float, str]] = {}  # topic -> (when asked, names)
         self._status_due = -math.inf  # monotonic time of the next status (see heartbeat)
 
     def pub(self, topic: topo.Topic) -> CountingPublisher:
@@ -391,22 +392,22 @@ class SuiteNode(Node):
         self.logic = logic
         logic.rejections.log = self.get_logger()
         logic.authority = self.authority
-        logic.other_command_publishers = self._other_command_publishers
+        logic.other_publishers = self._other_publishers
         logic.max_ahead_ns = self.params["max_ahead_samples"] * self.Ts_ns
         self._subscriptions: list[Subscription] = [
             self.create_subscription(message_class(t.type), t.name, handler, t.qos_for(self.mode))
             for t, handler in logic.handlers()
         ]
 
-    def _other_command_publishers(self) -> str:
-        """:func:`~pnmpc_ros.wiring.authority.other_publishers` from the graph, asked again at most
-        once a second (a flood of refusals must not become a flood of graph queries)."""
-        at, names = self._publishers_seen
+    def _other_publishers(self, topic: topo.Topic) -> str:
+        """:func:`~pnmpc_ros.wiring.authority.other_publishers` of ``topic`` from the graph, asked
+        again at most once a second (a flood of refusals must not become a flood of graph queries)."""
+        at, names = self._publishers_seen.get(topic.name, (-math.inf, ""))
         now = time.monotonic()
         if now - at >= 1.0:
-            infos = self.get_publishers_info_by_topic(topo.COMMAND.name)
-            names = other_publishers([i.node_name for i in infos])
-            self._publishers_seen = (now, names)
+            infos = self.get_publishers_info_by_topic(topic.name)
+            names = other_publishers([i.node_name for i in infos], topic.publisher)
+            self._publishers_seen[topic.name] = (now, names)
         return names
 
     def start_stepping(self) -> None:

@@ -34,6 +34,7 @@ from pnmpc_core.servo import Servo, ServoDiagnostics, ServoSettings
 
 from ..wiring import messages as m
 from ..wiring import topology as topo
+from ..wiring.authority import Unauthorised
 from ..wiring.graph import subscribed_by
 from .base import HISTORY, RESEND_S, TICK_S, Logger, Publisher, PublisherFactory, Rejections, SampleLogic, SuiteNode
 from .parameters import names
@@ -278,6 +279,9 @@ class PlantLogic(SampleLogic):
     def on_plan(self, msg: Any) -> None:
         """Split mode: a plan is checked whole on arrival and taken if it is the newest."""
         assert self.servo is not None
+        refused = self.unauthorised(msg, topo.PLAN)
+        if refused is not None:
+            raise Unauthorised(*refused)
         plan = m.parse_plan(self.layout, msg, self.Ts_ns)
         reason = self.servo.offer(plan, self.ns)
         if reason:
@@ -536,7 +540,10 @@ class PlantLogic(SampleLogic):
             return
         meas = self.plant.measure()
         self.tau = self.servo.tick(self.ns, meas.q(), meas.v())
-        self.p_servo_cmd.publish(m.command_msg(self.layout, self.ns, self.tau))
+        # Signed: the process model takes the servo's commands only (an intruder's would skew its bias).
+        self.p_servo_cmd.publish(
+            self.authority.sign(m.command_msg(self.layout, self.ns, self.tau), topo.SERVO_COMMAND.name)
+        )
         if self.k % self.servo_every == 0:
             self.publish_servo_status()
         now = self.now()

@@ -227,7 +227,7 @@ class ControllerLogic(StateLogic):
         # is for the diagnostics.
         if self.servo:
             assert out.plan is not None
-            cmd: Any = m.plan_msg(self.layout, out.plan)
+            cmd: Any = self.authority.sign(m.plan_msg(self.layout, out.plan), topo.PLAN.name)
             self.plans += 1
         else:
             cmd = self.authority.sign(m.command_msg(self.layout, ns, out.tau))

@@ -41,14 +41,15 @@ class ProcessModelLogic(StateLogic):
 
     def handlers(self) -> list[tuple[topo.Topic, Callable[[Any], None]]]:
         if self.servo:  # split mode: what the servo applied, published by the plant itself
-            take = self.stored(topo.SERVO_COMMAND, self.cmd, partial(m.parse_command, self.layout))
+            take = self.stored(topo.SERVO_COMMAND, self.cmd, partial(self._parse_command, topic=topo.SERVO_COMMAND))
             return [*super().handlers(), (topo.SERVO_COMMAND, take)]
         take = self.stored(topo.COMMAND, self.cmd, self._parse_command)
         return [*super().handlers(), (topo.COMMAND, take)]
 
-    def _parse_command(self, msg: JointState) -> np.ndarray:
-        """tau from a command the controller signed; Unauthorised for any other."""
-        refused = self.unauthorised(msg)
+    def _parse_command(self, msg: JointState, topic: topo.Topic = topo.COMMAND) -> np.ndarray:
+        """tau from a command its rightful publisher signed (the controller's; split mode: the
+        servo's, in the plant); Unauthorised for any other."""
+        refused = self.unauthorised(msg, topic)
         if refused is not None:
             raise Unauthorised(*refused)
         return m.parse_command(self.layout, msg)

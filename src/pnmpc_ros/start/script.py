@@ -122,9 +122,13 @@ RECORDER_REALTIME_PRIORITY = 40
 SCRIPT_REALTIME_PRIORITY = 30
 
 
-def recorded_topics(nodes: Sequence[str], arm_names: tuple[str, ...] = ("left", "right")) -> list[str]:
-    """What ``--record`` records: every topic the started nodes publish (one end-effector pose per arm)."""
-    return [t.name for t in topo.all_topics(arm_names) if t.publisher in nodes or t.publisher == topo.EVERY_NODE]
+def recorded_topics(
+    nodes: Sequence[str], arm_names: tuple[str, ...] = ("left", "right"), *, split: bool = False
+) -> list[str]:
+    """What ``--record`` records: every topic the started nodes publish (one end-effector pose per
+    arm); in split mode (``split``) the plan and the servo's topics instead of /pnmpc/command."""
+    topics = topo.all_topics(arm_names, split=split)
+    return [t.name for t in topics if t.publisher in nodes or t.publisher == topo.EVERY_NODE]
 
 
 def node_overrides(name: str, args: argparse.Namespace) -> dict[str, object]:
@@ -255,7 +259,7 @@ class Suite:
             "pnmpc_ros.bag.recorder",
             self.args.record,
             "--topics",
-            *recorded_topics(self.args.nodes, self.args.arm_names),
+            *recorded_topics(self.args.nodes, self.args.arm_names, split=self.args.servo),
         ]
         if self.args.mode == "realtime":  # below the loop's nodes, above kinematics and tools
             cmd += ["--realtime-priority", str(RECORDER_REALTIME_PRIORITY)]
@@ -622,7 +626,8 @@ def _start_and_watch(
 
         def ready() -> bool:
             return monitor.matched(set(others)) and (
-                not args.record or subscribed_by(monitor, topo.RECORDER, recorded_topics(others, args.arm_names))
+                not args.record
+                or subscribed_by(monitor, topo.RECORDER, recorded_topics(others, args.arm_names, split=args.servo))
             )
 
         def say_waiting() -> None:  # on another host, maybe not started yet

@@ -1,4 +1,5 @@
-"""Command authority: only the controller's commands move the robot.
+"""Command authority: only the controller's commands (split mode: its plans, and the servo's
+commands the process model takes) move the robot.
 
 The issue asked for the publisher's GID, checked against the graph. rclpy 7.1.6 does not pass the
 GID up to a subscription (ros2/rclpy#1465; added in rolling by #1466), so no subscriber here can
@@ -25,13 +26,19 @@ import os
 import secrets
 import struct
 from collections.abc import Mapping
+from typing import TypeAlias, TypeVar
 
 import numpy as np
 from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
 
 from ..errors import SuiteError
 from . import topology as topo
 from .messages import MessageError
+
+#: What is signed: commands (/pnmpc/command, /servo/command) and split mode's plans (/pnmpc/plan).
+Signed: TypeAlias = JointState | JointTrajectory
+S = TypeVar("S", JointState, JointTrajectory)
 
 #: The environment variable that holds the key, as hex.
 KEY_VAR = "PNMPC_COMMAND_KEY"
@@ -81,37 +88,47 @@ class CommandAuthority:
     def enabled(self) -> bool:
         return self._key is not None
 
-    def _code(self, msg: JointState) -> str:
+    def _code(self, msg: Signed, topic: str) -> str:
+        """The code over the topic's name (a command's code is no good as a servo command's), the
+        stamp and what the message says: a command's names and efforts; a plan's coordinates and,
+        per point, its time and every value."""
         if self._key is None:
             raise SuiteError("an open CommandAuthority has no code to compute")
         mac = hmac.new(self._key, digestmod=hashlib.sha256)
+        mac.update(topic.encode() + b"\0")
         mac.update(struct.pack("<iI", msg.header.stamp.sec, msg.header.stamp.nanosec))
-        mac.update("\0".join(msg.name).encode())
-        mac.update(b"\1")
-        mac.update(np.asarray(msg.effort, dtype="<f8").tobytes())
+        if isinstance(msg, JointTrajectory):
+            mac.update("\0".join(msg.joint_names).encode() + b"\1")
+            for p in msg.points:
+                mac.update(struct.pack("<iI", p.time_from_start.sec, p.time_from_start.nanosec))
+                for values in (p.positions, p.velocities, p.accelerations, p.effort):
+                    mac.update(struct.pack("<I", len(values)) + np.asarray(values, dtype="<f8").tobytes())
+        else:
+            mac.update("\0".join(msg.name).encode() + b"\1")
+            mac.update(np.asarray(msg.effort, dtype="<f8").tobytes())
         return mac.hexdigest()[:TAG_HEX]
 
-    def sign(self, msg: JointState) -> JointState:
-        """``msg`` with its code after the frame (unchanged when open)."""
+    def sign(self, msg: S, topic: str = topo.COMMAND.name) -> S:
+        """``msg``, for ``topic``, with its code after the frame (unchanged when open)."""
         if self._key is not None:
             frame = msg.header.frame_id.split(TAG_SEP, 1)[0]
-            msg.header.frame_id = f"{frame}{TAG_SEP}{self._code(msg)}"
+            msg.header.frame_id = f"{frame}{TAG_SEP}{self._code(msg, topic)}"
         return msg
 
-    def verify(self, msg: JointState) -> str:
-        """Why ``msg`` is not the controller's ('' when it is, or when open)."""
+    def verify(self, msg: Signed, topic: str = topo.COMMAND.name) -> str:
+        """Why ``msg`` on ``topic`` is not its rightful publisher's ('' when it is, or when open)."""
         if self._key is None:
             return ""
         _, sep, code = msg.header.frame_id.partition(TAG_SEP)
         if not sep:
             return "not signed"
-        if len(code) != TAG_HEX or not hmac.compare_digest(code, self._code(msg)):
+        if len(code) != TAG_HEX or not hmac.compare_digest(code, self._code(msg, topic)):
             return "signed with another key, or altered"
         return ""
 
 
-def other_publishers(publishers: list[str]) -> str:
-    """Who else publishes commands, for a refusal's log line: the node names on the topic that
-    are not the controller's ('' if none is seen)."""
-    others = sorted({n for n in publishers if n != topo.CONTROLLER})
+def other_publishers(publishers: list[str], rightful: str = topo.CONTROLLER) -> str:
+    """Who else publishes on a signed topic, for a refusal's log line: the node names on it that
+    are not the ``rightful`` publisher's ('' if none is seen)."""
+    others = sorted({n for n in publishers if n != rightful})
     return ", ".join(others)

@@ -273,7 +273,8 @@ PLAN = Topic(
     LATEST,
     "PNMPC plan, stamped with the sample it was solved at: per task coordinate, one point per input block at "
     "the block's first node (time_from_start), effort = du of the block, accelerations = the bias a_b of F_s; "
-    "a last point, empty, at the horizon's end",
+    "a last point, empty, at the horizon's end; signed by the controller (`header.frame_id` `world#mac=`), and "
+    "taken only so signed",
     subscribers=(PLANT,),
 )
 SERVO_COMMAND = Topic(
@@ -282,7 +283,8 @@ SERVO_COMMAND = Topic(
     PLANT,
     SAMPLE,
     RELIABLE,
-    "split mode: the torque the servo applied at the sample (as /pnmpc/command), for the process model",
+    "split mode: the torque the servo applied at the sample (as /pnmpc/command), for the process model; signed "
+    "by the plant, and taken only so signed",
     subscribers=(PROCESS,),
 )
 SERVO_DIAGNOSTICS_RATE = "split mode: every servo_diagnostics_every samples (10 Hz at 500 Hz)"
