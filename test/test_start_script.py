@@ -12,7 +12,7 @@ import pytest
 import yaml
 
 from conftest import CONFIG, domain
-from pnmpc_ros.start.script import main, params_file_values
+from pnmpc_ros.start.script import _node_command, build_parser, main, node_overrides, params_file_values
 from pnmpc_ros.wiring import topology as topo
 
 PNMPC = shutil.which("pnmpc") or str(Path(sys.executable).with_name("pnmpc"))
@@ -76,3 +76,14 @@ def test_start_out_uses_the_configs_the_params_file_names_and_the_variant_the_no
     assert metrics["controller"] == "passivity"
     with np.load(out / "trajectory.npz") as z:
         assert np.all(z["solve_time_s"] == 0.0)  # F_s alone: no QP was solved
+
+
+def test_the_plant_waits_for_its_readers_by_name_and_is_given_no_empty_list() -> None:
+    """Any subscriber counts toward wait_for_subscribers (a tool, an intruder): the readers are
+    named too. A plant started alone reads none, and gets no empty -p value, which rcl refuses."""
+    full = node_overrides(topo.PLANT, build_parser().parse_args(["--out", "x"]))
+    assert full["wait_for_readers"].split(",") == [*topo.JOINT_STATES.subscribers, topo.START_MONITOR]
+    assert full["wait_for_subscribers"] == len(topo.JOINT_STATES.subscribers) + 1
+    alone = build_parser().parse_args(["--nodes", topo.PLANT])
+    assert "wait_for_readers" not in node_overrides(topo.PLANT, alone)
+    assert not any(arg.endswith(":=") for arg in _node_command(topo.PLANT, alone))

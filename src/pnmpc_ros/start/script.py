@@ -142,7 +142,8 @@ def node_overrides(name: str, args: argparse.Namespace) -> dict[str, object]:
         readers = [*topo.JOINT_STATES.subscribers] if set(args.nodes) != {PLANT} else []
         readers += [topo.START_MONITOR] if args.out else []
         values["wait_for_subscribers"] = len(readers) + bool(args.record)
-        values["wait_for_readers"] = ",".join(readers)
+        if readers:  # (an empty -p value is one rcl cannot parse)
+            values["wait_for_readers"] = ",".join(readers)
         if args.record:
             values["wait_for_node"] = topo.RECORDER
         if topo.REFERENCE in args.nodes:  # its windows follow /clock: it must not miss the first one

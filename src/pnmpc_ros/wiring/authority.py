@@ -40,6 +40,9 @@ from .messages import MessageError
 Signed: TypeAlias = JointState | JointTrajectory
 S = TypeVar("S", JointState, JointTrajectory)
 
+#: The node name the graph gives an endpoint whose node it has not discovered yet.
+UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
+
 #: The environment variable that holds the key, as hex.
 KEY_VAR = "PNMPC_COMMAND_KEY"
 #: A key shorter than this is refused: it could be guessed.
@@ -129,6 +132,7 @@ class CommandAuthority:
 
 def other_publishers(publishers: list[str], rightful: str = topo.CONTROLLER) -> str:
     """Who else publishes on a signed topic, for a refusal's log line: the node names on it that
-    are not the ``rightful`` publisher's ('' if none is seen)."""
-    others = sorted({n for n in publishers if n != rightful})
+    are not the ``rightful`` publisher's ('' if none is seen). A publisher whose node the graph
+    does not know yet (rmw's ``_NODE_NAME_UNKNOWN_``) is not named."""
+    others = sorted({n for n in publishers if n != rightful and n != UNKNOWN_NODE})
     return ", ".join(others)
