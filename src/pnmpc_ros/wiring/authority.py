@@ -134,5 +134,5 @@ def other_publishers(publishers: list[str], rightful: str = topo.CONTROLLER) -> 
     """Who else publishes on a signed topic, for a refusal's log line: the node names on it that
     are not the ``rightful`` publisher's ('' if none is seen). A publisher whose node the graph
     does not know yet (rmw's ``_NODE_NAME_UNKNOWN_``) is not named."""
-    others = sorted({n for n in publishers if n != rightful and n != UNKNOWN_NODE})
+    others = sorted({n for n in publishers if n not in (rightful, UNKNOWN_NODE)})
     return ", ".join(others)
