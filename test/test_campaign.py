@@ -297,7 +297,7 @@ def test_the_table_docs_robustness_quotes_is_the_committed_reports() -> None:
     assert table(doc) == table(report)
     rows = read_table(root / "docs" / "results" / "robustness")
     assert rows is not None
-    assert rows.num_rows == len(table(report)[2:]) * 15
+    assert rows.num_rows == sum(int(line.split("|")[2]) for line in table(report)[2:])  # each controller's runs
 
 
 def _free_port() -> int:
