@@ -74,8 +74,13 @@ class ReferenceLogic(SampleLogic):
             if start in self._sent:
                 self.p_ref.publish(self._sent[start])
             return
-        if self.last_clock >= 0:  # bounded by max_ahead_samples: a jump after a gap makes no burst of windows
-            self.gap = max(self.gap, min(ns - self.last_clock, self.max_ahead_ns))
+        if self.last_clock >= 0:
+            # Bounded by half of max_ahead_samples: a jump after a gap makes no burst of windows,
+            # and a window sent a block plus the gap ahead of /clock stays within what the
+            # controller takes. Bounded by all of it, one lost /clock (best effort) once made the
+            # windows start 0.12 s ahead, the controller refused one as "future", and the lockstep
+            # loop stalled for want of it (CI, test_bad_messages_over_dds_change_nothing_in_lockstep).
+            self.gap = max(self.gap, min(ns - self.last_clock, self.max_ahead_ns // 2))
         self.last_clock = ns
         self.note_taken(ns)
         self.step()
