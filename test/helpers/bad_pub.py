@@ -124,6 +124,18 @@ def answer_samples(node: Node, every: int, seconds: float, stop: list[int]) -> d
     return {"samples_seen": len(seen), "answered_samples": answered[0], "plant_diagnostics": plant}
 
 
+def _spin_events(node: Node, seconds: float, stop: list[int]) -> None:
+    """Say "bad_pub up", then spin ``node`` until Ctrl-C or ``seconds``. The events executor, as the
+    nodes have: the single-threaded one (~0.2 ms a message) fell more than the writers' 100
+    samples behind the lockstep loop on a loaded machine."""
+    executor = EventsExecutor()
+    executor.add_node(node)
+    print("bad_pub up", flush=True)
+    t0 = time.monotonic()
+    while not stop and time.monotonic() - t0 < seconds:
+        executor.spin_once(timeout_sec=0.05)
+
+
 def intrude(node: Node, seconds: float, stop: list[int]) -> dict[str, object]:
     from pathlib import Path
 
@@ -141,14 +153,7 @@ def intrude(node: Node, seconds: float, stop: list[int]) -> dict[str, object]:
             cmd.publish(command_msg(model.layout, ns, model.torque_limits))
 
     node.create_subscription(JointState, topo.JOINT_STATES.name, on_sample, topo.JOINT_STATES.qos)
-    # The events executor, as the nodes have: the single-threaded one (~0.2 ms a message) fell
-    # more than the writers' 100 samples behind the lockstep loop on a loaded machine.
-    executor = EventsExecutor()
-    executor.add_node(node)
-    print("bad_pub up", flush=True)
-    t0 = time.monotonic()
-    while not stop and time.monotonic() - t0 < seconds:
-        executor.spin_once(timeout_sec=0.05)
+    _spin_events(node, seconds, stop)
     return {"commands_sent": len(seen), "first_ns": min(seen, default=-1), "last_ns": max(seen, default=-1)}
 
 
@@ -181,12 +186,7 @@ def intrude_plans(node: Node, seconds: float, stop: list[int], sample_time: floa
             )
 
     node.create_subscription(JointState, topo.JOINT_STATES.name, on_sample, topo.JOINT_STATES.qos_for("realtime"))
-    executor = EventsExecutor()
-    executor.add_node(node)
-    print("bad_pub up", flush=True)
-    t0 = time.monotonic()
-    while not stop and time.monotonic() - t0 < seconds:
-        executor.spin_once(timeout_sec=0.05)
+    _spin_events(node, seconds, stop)
     return {"plans_sent": len(seen)}
 
 
