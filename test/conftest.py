@@ -394,6 +394,25 @@ def write_yaml(path: Path, data: object) -> Path:
     return path
 
 
+#: The controller's rate in the realtime tests that need the loop on time (the fault reactions,
+#: --out): 100 Hz. On this 2-core machine (2026-12-15) the suite took 6.8-7.6 ms of CPU per 4 ms
+#: sample at 250 Hz (86-95 % of both cores; docs/performance.md), and the start script under it
+#: (SCHED_FIFO 30) went unscheduled for seconds; at 100 Hz it takes ~70 %.
+REALTIME_TEST_TS_S = 0.01
+
+
+def suite_params(tmp_path: Path, sample_time_s: float | None = None, **parameters: object) -> Path:
+    """config/suite.yaml, written to tmp_path, with ``parameters`` set for every node and, given
+    ``sample_time_s``, the controller (so every node: they take the rate from its config) at that rate."""
+    params = yaml.safe_load((CONFIG / "suite.yaml").read_text())
+    if sample_time_s is not None:
+        ctl = yaml.safe_load((CONFIG / "controller.yaml").read_text())
+        ctl["sample_time_s"] = sample_time_s
+        parameters = {"controller_config": str(write_yaml(tmp_path / "controller.yaml", ctl)), **parameters}
+    params["/**"]["ros__parameters"].update(parameters)
+    return write_yaml(tmp_path / "suite.yaml", params)
+
+
 def random_state(model: RobotModel, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     """A random (q, v) away from the Euler singularity, arms anywhere."""
     q = pin.neutral(model.pin_model)

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 import yaml
 
-from conftest import CONFIG, Proc, Procs, domain, ros_env
+from conftest import CONFIG, REALTIME_TEST_TS_S, Proc, Procs, domain, ros_env, suite_params
 from plant_sim.plant import load_plant_settings
 from plant_sim.scenario.closed_loop import run_scenario
 from pnmpc_core.controller import load_controller_settings
@@ -324,14 +324,18 @@ def test_start_options_reach_the_nodes_over_the_params_file(procs: Procs, tmp_pa
 
 
 def test_realtime_mode_runs_on_the_wall_clock_and_stops_cleanly(procs: Procs, tmp_path) -> None:
-    """Realtime: the plant ticks whatever arrives (docs/performance.md: at 500 Hz most commands are late)."""
+    """Realtime at a rate the machine keeps (conftest.REALTIME_TEST_TS_S): the plant ticks the wall
+    clock whatever arrives, the script ends when the plant's clock reaches --duration, and --out
+    has the run. (At the shipped 500 Hz most commands come late here: docs/performance.md.)"""
     out = tmp_path / "rt"
-    suite = _start(procs, domain(8), "--mode", "realtime", "--duration", "0.5", "--quiet", "--out", str(out))
+    params = suite_params(tmp_path, REALTIME_TEST_TS_S)
+    args = ("--mode", "realtime", "--params-file", str(params), "--duration", "0.5", "--quiet", "--out", str(out))
+    suite = _start(procs, domain(8), *args)
     assert suite.wait(timeout=150) == 0, suite.stderr
     m = json.loads((out / "metrics.json").read_text())
-    # The script ends when the plant's clock reaches --duration (exit 0 above), and the loop
-    # closed: some samples were answered (not all: on two cores 500 Hz does not keep up).
-    assert m["samples"] >= 1
+    assert m["duration_s"] == pytest.approx(0.5, abs=REALTIME_TEST_TS_S + 1e-9)
+    # The loop closed on time for most samples: complete ones have a command stamped at their state.
+    assert m["samples"] >= 0.5 * (0.5 / REALTIME_TEST_TS_S), m
     assert _node_processes(procs) == []
 
 

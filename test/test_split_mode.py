@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from conftest import CONFIG, Procs, domain, ros_env
+from conftest import CONFIG, Procs, domain, ros_env, suite_params
 from plant_sim.plant import Plant, load_plant_settings
 from pnmpc_core.controller import ControllerSettings, GainSettings, load_controller_settings
 from pnmpc_core.errors import PnmpcError
@@ -263,22 +263,10 @@ def test_start_script_passes_servo_to_every_node_and_refuses_it_in_lockstep(caps
 
 
 def _params_250_hz(tmp_path: Path) -> Path:
-    """config/suite.yaml with the controller at 250 Hz, the rate this 2-core machine keeps. At
-    500 Hz the realtime nodes take both cores, and a listener on the normal scheduler saw a few
-    samples, or none of the servo's reliable statuses (one lost holds back the rest until the
-    writer's next heartbeat), in 3 of 7 runs."""
-    import yaml
-
-    ctl = yaml.safe_load((CONFIG / "controller.yaml").read_text())
-    ctl["sample_time_s"] = 0.004
-    (tmp_path / "controller_250.yaml").write_text(yaml.safe_dump(ctl, sort_keys=False))
-    params = yaml.safe_load((CONFIG / "suite.yaml").read_text())
-    params["/**"]["ros__parameters"].update(
-        controller_config=str(tmp_path / "controller_250.yaml"), max_ahead_samples=25
-    )
-    path = tmp_path / "suite_250.yaml"
-    path.write_text(yaml.safe_dump(params))
-    return path
+    """config/suite.yaml with the controller at 250 Hz. At 500 Hz the realtime nodes take both
+    cores, and a listener on the normal scheduler saw a few samples, or none of the servo's
+    reliable statuses (one lost holds back the rest until the writer's next heartbeat), in 3 of 7 runs."""
+    return suite_params(tmp_path, 0.004, max_ahead_samples=25)
 
 
 @pytest.mark.dds

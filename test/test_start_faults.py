@@ -27,7 +27,7 @@ import pinocchio as pin
 import pytest
 import yaml
 
-from conftest import CONFIG, Proc, Procs, ros_env, wait_until
+from conftest import CONFIG, REALTIME_TEST_TS_S, Proc, Procs, ros_env, suite_params, wait_until
 from pnmpc_core.model import RobotModel
 from pnmpc_ros.start.monitor import HUNG_AFTER_S, Liveness, plausible_stamp
 from pnmpc_ros.start.script import main
@@ -292,20 +292,11 @@ def test_run_arrays_skip_messages_they_cannot_use_and_count_the_samples_left_inc
 #: skips a sample no window covers). Without the process model (the bias is held) or the
 #: kinematics (the controller evaluates the task state itself) the commands go on.
 COMMAND_CHAIN = (topo.CONTROLLER, topo.REFERENCE)
-#: Realtime at 250 Hz: the rate this 2-core machine keeps (docs/performance.md), so that late
-#: commands of an overloaded loop are not taken for lost ones.
-REALTIME_TS_S = 0.004
 #: How long a suite with ``--on-fault stay`` is left up after the fault.
 STAY_S = 1.5
-
-
-def _realtime_params(tmp_path: Path) -> Path:
-    """config/suite.yaml in realtime, the controller at 250 Hz (config/controller.yaml otherwise)."""
-    ctl = yaml.safe_load((CONFIG / "controller.yaml").read_text())
-    ctl["sample_time_s"] = REALTIME_TS_S
-    ctl_path = tmp_path / "controller.yaml"
-    ctl_path.write_text(yaml.safe_dump(ctl, sort_keys=False))
-    return _params(tmp_path, {"/**": {"controller_config": str(ctl_path)}})
+#: The realtime runs' rate (conftest): one the machine keeps, so that the late commands of an
+#: overloaded loop are not taken for lost ones, nor the starved start script for a slow watch.
+RATE = f"{1 / REALTIME_TEST_TS_S:.0f} Hz"
 
 
 def _bag_samples(bag: Path) -> dict[str, dict[int, tuple[int, Any]]]:
@@ -369,7 +360,7 @@ def _check_fault_run(procs: Procs, tmp_path: Path, node: str, sig: signal.Signal
     command_timeout_samples + 1 periods of the last one, and its kinetic energy does not rise from
     then on; elsewhere the commands go on after the fault."""
     bag = tmp_path / "bag"
-    params = str(_realtime_params(tmp_path))
+    params = str(suite_params(tmp_path, REALTIME_TEST_TS_S))
     policy = ("--on-fault", "stay") if sig == signal.SIGKILL else ()
     run = ("--duration", "0", "--force")  # not --quiet: the status lines say when the loop runs
     args = (*run, "--mode", "realtime", "--params-file", params, "--record", str(bag), *policy)
@@ -395,7 +386,7 @@ def _check_fault_run(procs: Procs, tmp_path: Path, node: str, sig: signal.Signal
     assert wait_until(lambda: procs.tagged() == [], 30), procs.tagged()  # the recorder too
     assert "Traceback" not in suite.stderr
     what = (
-        f"{sig.name} {node} (realtime, 250 Hz{', --on-fault stay' if policy else ''}): "
+        f"{sig.name} {node} (realtime, {RATE}{', --on-fault stay' if policy else ''}): "
         f"{_line(suite, report)!r} {after:.2f} s after the signal; exit {code} {exited:.2f} s after it; "
         "processes left: 0"
     )
@@ -407,7 +398,7 @@ def _check_fault_run(procs: Procs, tmp_path: Path, node: str, sig: signal.Signal
     if node in COMMAND_CHAIN:
         entry = next((ns for ns in rec.safe_entries_ns if ns > rec.last_command_ns), None)
         assert entry is not None, f"no SAFE after the last command; {suite.stderr[-2000:]}"
-        periods = (entry - rec.last_command_ns) / (REALTIME_TS_S * 1e9)
+        periods = (entry - rec.last_command_ns) / (REALTIME_TEST_TS_S * 1e9)
         timeout = 3  # the plant's command_timeout_samples default (nodes/parameters.py)
         assert 0 < periods <= timeout + 1, periods
         if sig == signal.SIGSTOP:  # a second of SAFE before the report: the start script said so
