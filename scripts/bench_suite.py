@@ -42,30 +42,32 @@ def plant_diagnostics(domain: int, seconds: float, mode: str) -> subprocess.Pope
     """Listen for a while in a separate process: the plant's last report, and the controller's
     counters (fallbacks, bias_held, reference_short) from its newest diagnostics, prefixed ctl_."""
     code = f"""
-import json, time, pnmpc_ros, rclpy
+import collections, json, time, pnmpc_ros, rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
 from pnmpc_ros.wiring import topology as topo
-rclpy.init(); n = rclpy.create_node('bench_listener'); last = {{}}; ctl = [None]
+rclpy.init(); n = rclpy.create_node('bench_listener'); last = {{}}
 def cb(msg):
     last.update({{kv.key: kv.value for kv in msg.status[0].values}})
 n.create_subscription(DiagnosticArray, topo.PLANT_DIAGNOSTICS.name, cb, topo.PLANT_DIAGNOSTICS.qos)
-# serialized, decoded once at the end: this listener must not load the machine it measures
-n.create_subscription(DiagnosticArray, topo.DIAGNOSTICS.name, lambda raw: ctl.__setitem__(0, raw),
-                      topo.DIAGNOSTICS.qos_for({mode!r}), raw=True)
-servo = [None]  # split mode: the servo's status, published reliable (the controller's is best effort)
-n.create_subscription(DiagnosticArray, topo.SERVO_DIAGNOSTICS.name, lambda raw: servo.__setitem__(0, raw),
-                      topo.SERVO_DIAGNOSTICS.qos, raw=True)
+# The controller's and (split mode) the servo's statuses share /diagnostics, at one QoS: kept
+# serialized and decoded at the end, newest first, as this listener must not load the machine it measures.
+diag = collections.deque(maxlen=5000)
+q = topo.DIAGNOSTICS.qos_for({mode!r})
+n.create_subscription(DiagnosticArray, topo.DIAGNOSTICS.name, diag.append,
+                      QoSProfile(depth=1000, reliability=q.reliability, durability=q.durability), raw=True)
 t0 = time.monotonic()
 while time.monotonic() - t0 < {seconds}:
     rclpy.spin_once(n, timeout_sec=0.1)
-if ctl[0] is not None:
-    d = deserialize_message(ctl[0], DiagnosticArray)
-    if d.status[0].name == topo.CONTROLLER:
-        last.update({{"ctl_" + kv.key: kv.value for kv in d.status[0].values}})
-if servo[0] is not None:
-    d = deserialize_message(servo[0], DiagnosticArray)
-    last.update({{"servo_" + kv.key: kv.value for kv in d.status[0].values}})
+prefixes = {{topo.CONTROLLER: "ctl_", topo.PLANT + "/servo": "servo_"}}
+for raw in reversed(diag):
+    st = deserialize_message(raw, DiagnosticArray).status[0]
+    prefix = prefixes.pop(st.name, None)
+    if prefix is not None:
+        last.update({{prefix + kv.key: kv.value for kv in st.values}})
+    if not prefixes:
+        break
 print(json.dumps(last))
 """
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")

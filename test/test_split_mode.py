@@ -205,6 +205,20 @@ def test_with_the_runs_key_the_servo_takes_only_the_controllers_signed_plans_and
     assert process.cmd.get(0) is applied[0]
 
 
+@pytest.mark.parametrize("mode", ["lockstep", "realtime"])
+def test_every_writer_of_a_topic_has_the_same_qos_in_each_mode(mode: str) -> None:
+    """Split mode's servo writes /diagnostics beside the controller: one reliability, durability
+    and history for both, or a reader matches one of them only (reliable) or loses one's messages."""
+    by_name: dict[str, set[tuple[object, object, object, int]]] = {}
+    for split in (False, True):
+        for t in topo.all_topics(split=split):
+            q = t.qos_for(mode)
+            by_name.setdefault(t.name, set()).add((q.reliability, q.durability, q.history, q.depth))
+    mixed = {name: qos for name, qos in by_name.items() if len(qos) > 1}
+    assert mixed == {}
+    assert topo.SERVO_DIAGNOSTICS.name == topo.DIAGNOSTICS.name  # the case this is about
+
+
 def test_record_in_split_mode_records_the_plan_and_the_servos_topics() -> None:
     """--record waits for the recorder to subscribe to every recorded topic: in split mode the
     controller publishes no /pnmpc/command, and waiting for it held the start for a minute."""

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.qos import QoSProfile
 
 import pnmpc_ros  # noqa: F401  (the ROS environment, before rclpy)
 from pnmpc_ros.wiring import topology as topo
@@ -37,9 +38,11 @@ def main() -> int:
                 ages.append(float(values["plan_age_ms"]))
 
     node.create_subscription(DiagnosticArray, topo.PLANT_DIAGNOSTICS.name, cb, topo.PLANT_DIAGNOSTICS.qos)
-    # The servo's status is published reliable (the controller's, in realtime, best effort): a
-    # reliable subscription gets every one of it, however many of the controller's come between.
-    node.create_subscription(DiagnosticArray, topo.SERVO_DIAGNOSTICS.name, cb, topo.SERVO_DIAGNOSTICS.qos)
+    # The servo's status shares /diagnostics with the controller's, best effort in realtime: a
+    # deep history keeps the servo's few among the controller's many while this reader is busy.
+    q = topo.SERVO_DIAGNOSTICS.qos_for("realtime")
+    qos = QoSProfile(depth=1000, reliability=q.reliability, durability=q.durability)
+    node.create_subscription(DiagnosticArray, topo.SERVO_DIAGNOSTICS.name, cb, qos)
     print("listener up", flush=True)
     t0 = time.monotonic()
     try:

@@ -296,6 +296,10 @@ SERVO_DIAGNOSTICS = Topic(
     RELIABLE,
     "split mode, status `plant_simulator/servo`: plan age (last, median, p99), plans taken and their rate, "
     "the servo's projections onto eq 15, fallbacks to F_s (stale plan) and their reasons, its step time",
+    # As the controller's /diagnostics in realtime: with a reliable writer beside a best-effort one,
+    # a reliable reader (a stock tool's default) heard only one of them, and a best-effort one lost
+    # the servo's statuses behind a gap the reliable writer had yet to repair.
+    realtime_qos=LATEST,
 )
 #: The topics that split mode adds; /pnmpc/command is not published in it.
 SPLIT_TOPICS: tuple[Topic, ...] = (PLAN, SERVO_COMMAND, SERVO_DIAGNOSTICS)
