@@ -55,7 +55,7 @@ n.create_subscription(DiagnosticArray, topo.PLANT_DIAGNOSTICS.name, cb, topo.PLA
 # serialized and decoded at the end, newest first, as this listener must not load the machine it measures.
 diag = collections.deque(maxlen=5000)
 q = topo.DIAGNOSTICS.qos_for({mode!r})
-n.create_subscription(DiagnosticArray, topo.DIAGNOSTICS.name, diag.append,
+n.create_subscription(DiagnosticArray, topo.DIAGNOSTICS.name, lambda raw: diag.append(raw),
                       QoSProfile(depth=1000, reliability=q.reliability, durability=q.durability), raw=True)
 t0 = time.monotonic()
 while time.monotonic() - t0 < {seconds}:
@@ -148,7 +148,12 @@ def run(
     time.sleep(seconds / 2)
     cpu1, c1 = node_cpu_seconds(suite.pid), time.monotonic()
     out, _ = listener.communicate(timeout=seconds + 60)
-    diag = json.loads(out.strip().splitlines()[-1]) if out.strip() else {}
+    if listener.returncode != 0 or not out.strip():  # a row of zeros would pass for a measurement
+        suite.send_signal(2)
+        suite.wait(timeout=60)
+        rate = f"{mode} at {1 / sample_time:g} Hz"
+        raise SystemExit(f"the diagnostics listener failed (exit {listener.returncode}) in {rate}")
+    diag = json.loads(out.strip().splitlines()[-1])
     diag["wall_s"] = f"{time.monotonic() - wall0:.1f}"
     # CPU per sample period, in ms: what each process costs the two cores per sample
     diag["cpu_ms_per_sample"] = {k: 1e3 * (cpu1[k] - cpu0.get(k, 0.0)) / ((c1 - c0) / sample_time) for k in cpu1}
