@@ -20,14 +20,12 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections import defaultdict
 from pathlib import Path
 
 import yaml
 
 from pnmpc_core.description import default_config_dir
 from pnmpc_ros.bag import BagReader, BagWriter  # importing pnmpc_ros sets up the ROS environment
-from pnmpc_ros.wiring import topology as topo
 
 PUBLISHER = """
 import sys, time, pnmpc_ros, rclpy
@@ -114,9 +112,7 @@ def dds_throughput(tmp: Path, domain: int, seconds: float) -> None:
 
 
 def suite_loss(tmp: Path, domain: int, seconds: float, rate_hz: float) -> None:
-    from rclpy.serialization import deserialize_message
-
-    from pnmpc_ros.bag.types import message_class
+    from pnmpc_ros.bag.completeness import completeness
 
     bag = tmp / f"suite_realtime_{rate_hz:g}"
     cfg = default_config_dir()
@@ -148,31 +144,16 @@ def suite_loss(tmp: Path, domain: int, seconds: float, rate_hz: float) -> None:
         text=True,
         timeout=seconds * 10 + 120,
     )
-    reader = BagReader(bag)
-    pub_times: dict[str, list[int]] = defaultdict(list)
-    last: dict[str, tuple[int, dict[str, int]]] = {}
-    status_type = message_class(topo.NODE_STATUS.type)
-    for m in reader.messages():
-        pub_times[m.topic].append(m.publish_time_ns)
-        if m.topic == topo.NODE_STATUS.name:
-            st = deserialize_message(m.data, status_type).status[0]
-            last[st.name] = (m.publish_time_ns, {kv.key.removeprefix("published "): int(kv.value) for kv in st.values})
+    rows = completeness(bag)  # from the nodes' last reports in the bag, as `pnmpc start --record` checks it
     print(
         f"\n| suite, realtime {rate_hz:g} Hz, {seconds:g} s sim, recorded "
         "| published (node reports) | in the bag | lost |"
     )
     print("|---|---|---|---|")
-    total_pub = total_bag = 0
-    for node in sorted(last):
-        t_report, counts = last[node]
-        for topic, n in counts.items():
-            if topic == topo.PLANT_DIAGNOSTICS.name:
-                continue  # reported from start-up, before the recorder subscribed
-            got = sum(1 for t in pub_times[topic] if t < t_report)
-            total_pub += n
-            total_bag += got
-            print(f"| {topic} ({node}) | {n} | {got} | {n - got} |")
-    print(f"| **all** | {total_pub} | {total_bag} | {total_pub - total_bag} |", flush=True)
+    for r in rows:
+        print(f"| {r.topic} ({r.node}) | {r.published} | {r.recorded} | {r.lost} |")
+    total_pub, total_lost = sum(r.published for r in rows), sum(r.lost for r in rows)
+    print(f"| **all** | {total_pub} | {total_pub - total_lost} | {total_lost} |", flush=True)
 
 
 def main() -> int:

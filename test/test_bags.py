@@ -173,6 +173,18 @@ def test_every_message_decodes_with_rosbags_and_counts_match_what_the_nodes_publ
             assert in_bag == n, (node, topic, n, in_bag)
             checked += n
     assert checked > 1000
+    # What `pnmpc start --record` says of a bag (pnmpc_ros.bag.completeness, from the bag's own
+    # reports) agrees with this count by mcap and rosbags: nothing lost.
+    from pnmpc_ros.bag.completeness import completeness, summary_line
+
+    rows = completeness(bag)
+    assert {(r.node, r.topic) for r in rows} == {
+        (node, topic) for node in topo.NODES for topic in last[node][1] if topic != topo.PLANT_DIAGNOSTICS.name
+    }
+    assert all(r.lost == 0 for r in rows), [r for r in rows if r.lost]
+    line, lost = summary_line(rows)
+    assert not lost
+    assert line.startswith("the bag holds all "), line
 
 
 def _decoded_in_file_order(raw: list) -> list:
@@ -525,3 +537,48 @@ def test_replay_from_a_start_time_with_its_own_clock(procs: Procs, tmp_path) -> 
     assert ns == sorted(ns)
     assert ns[0] >= 10**9 + 250 * 10**6
     assert ns[-1] <= 10**9 + 600 * 10**6
+
+
+def _status_msg(node: str, sent_ns: int, counts: dict[str, int]) -> bytes:
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from rclpy.serialization import serialize_message
+
+    values = [KeyValue(key=topo.NODE_STATUS_SENT_AT, value=str(sent_ns))]
+    values += [KeyValue(key=f"published {t}", value=str(n)) for t, n in counts.items()]
+    return serialize_message(DiagnosticArray(status=[DiagnosticStatus(name=node, values=values)]))
+
+
+def test_the_recording_check_counts_what_a_bag_lacks_of_what_the_nodes_reported(tmp_path) -> None:
+    """pnmpc_ros.bag.completeness on a bag written here: 10 joint states published, 7 recorded;
+    a topic two nodes report (which writer a message came from is not in the bag) and
+    /plant/diagnostics (reported from before the recorder) are left out."""
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    from pnmpc_ros.bag.completeness import completeness, summary_line
+
+    w = BagWriter(tmp_path / "bag")
+    for t in (topo.JOINT_STATES, topo.DIAGNOSTICS, topo.PLANT_DIAGNOSTICS, topo.NODE_STATUS):
+        w.add_topic(t.name, t.type)
+    js = serialize_message(JointState(name=["j"], position=[0.0]))
+    t0 = 10**18
+    for k in (0, 1, 2, 4, 5, 7, 8, 11):  # 3, 6, 9 lost; 11 comes after the report
+        w.add_message(topo.JOINT_STATES.name, js, t0 + k, t0 + k)
+    plant = {topo.JOINT_STATES.name: 10, topo.DIAGNOSTICS.name: 4, topo.PLANT_DIAGNOSTICS.name: 9}
+    w.add_message(topo.NODE_STATUS.name, _status_msg(topo.PLANT, t0 + 2, {topo.JOINT_STATES.name: 3}), t0 + 3, t0 + 3)
+    w.add_message(topo.NODE_STATUS.name, _status_msg(topo.PLANT, t0 + 9, plant), t0 + 12, t0 + 12)
+    ctl = {topo.DIAGNOSTICS.name: 5}
+    w.add_message(topo.NODE_STATUS.name, _status_msg(topo.CONTROLLER, t0 + 9, ctl), t0 + 13, t0 + 13)
+    w.close()
+    rows = completeness(tmp_path / "bag")
+    assert [(r.node, r.topic, r.published, r.recorded, r.lost) for r in rows] == [
+        (topo.PLANT, topo.JOINT_STATES.name, 10, 7, 3)
+    ]
+    line, lost = summary_line(rows)
+    assert lost
+    expected = f"the bag lacks 3 of the 10 messages the nodes reported publishing ({topo.JOINT_STATES.name} 7 of 10)"
+    assert line == expected
+    # The start script's own newer reports take the place of the bag's.
+    rows = completeness(tmp_path / "bag", {topo.PLANT: (t0 + 11, {topo.JOINT_STATES.name: 12})})
+    assert [(r.published, r.recorded) for r in rows] == [(12, 8)]
+    assert summary_line([]) == ("no node status to check the bag against", False)

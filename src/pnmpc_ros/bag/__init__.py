@@ -5,9 +5,10 @@ hashes from the ament index), ``metadata`` (``metadata.yaml``, read with a bound
 text), ``writer``, ``scan`` (the file walked record by record, every CRC checked, damage named),
 ``reader``, ``reindex`` (``pnmpc bag reindex``), ``qos`` (rclpy profiles to and from rosbag2's),
 ``types`` (message classes by name, and the decoder that skips what does not decode),
-``recorder`` and ``player`` (the ``pnmpc record`` and ``pnmpc replay`` commands, rclpy nodes) and
-``commands`` (``pnmpc bag info``, ``pnmpc bag reindex`` and ``pnmpc plot``). Importing this
-package loads no rclpy.
+``recorder`` and ``player`` (the ``pnmpc record`` and ``pnmpc replay`` commands, rclpy nodes),
+``completeness`` (what a bag lacks of what the nodes reported publishing) and ``commands``
+(``pnmpc bag info``, ``pnmpc bag reindex`` and ``pnmpc plot``). Importing this package loads no
+rclpy.
 """
 
 from .errors import BagError

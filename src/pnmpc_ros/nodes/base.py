@@ -427,8 +427,10 @@ class SuiteNode(Node):
             self.get_logger().info(f"SCHED_FIFO priority {self.priority}")
 
     def publish_status(self) -> None:
-        """How many messages this node has published on each topic (so far, as of this message)."""
-        vals: list[tuple[str, object]] = [(f"published {name}", p.count) for name, p in self._counted.items()]
+        """How many messages this node has published on each topic, as of ``sent_at_ns`` (the
+        wall clock that DDS stamps the messages with: a bag's messages compare against it)."""
+        vals: list[tuple[str, object]] = [(topo.NODE_STATUS_SENT_AT, time.time_ns())]
+        vals += [(f"published {name}", p.count) for name, p in self._counted.items()]
         done, level = 0, 0
         if hasattr(self, "logic"):
             done = max(self.logic.done_ns, 0)

@@ -29,6 +29,7 @@ from rosgraph_msgs.msg import Clock
 from plant_sim.scenario.metrics import scenario_metrics
 from pnmpc_core.model import RobotModel
 
+from ..bag.completeness import NodeReport, node_report
 from ..bag.types import message_class
 from ..errors import SuiteError
 from ..wiring import messages as m
@@ -306,6 +307,8 @@ class Monitor(Node):
         self.create_subscription(
             DiagnosticArray, topo.DIAGNOSTICS.name, self._on_diag, topo.DIAGNOSTICS.qos_for(mode), raw=True
         )
+        #: Each node's newest report: (when it was made, ns since the epoch; messages published per topic).
+        self.reports: dict[str, NodeReport] = {}
         self.create_subscription(
             DiagnosticArray, topo.NODE_STATUS.name, self._on_status, topo.NODE_STATUS.qos_for(mode), raw=True
         )
@@ -369,6 +372,9 @@ class Monitor(Node):
             return
         for st in msg.status:
             self.liveness.status(st.name, t)
+            report = node_report(st)
+            if report is not None:  # its publication counts, for the check of the recording
+                self.reports[st.name] = report
 
     def _on_plant_diag(self, raw: bytes) -> None:
         """The plant's SAFE and stall flags (1 Hz, and at once on every change of SAFE)."""

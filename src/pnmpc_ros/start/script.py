@@ -586,6 +586,8 @@ def _run(
         if rec_code not in (None, 0) and code == 0:  # e.g. it could not write the bag's summary
             print(f"pnmpc start: error: the recorder of {args.record} ended with exit {rec_code}", file=sys.stderr)
             code = 1
+        if args.record and rec_code == 0 and run.up:
+            _say_completeness(args, dict(monitor.reports))
         if not args.quiet and run.up:
             print("\n" + monitor.status_line(), flush=True)
         if out is not None and clean and run.up:
@@ -605,6 +607,29 @@ def _run(
         monitor.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+def _say_completeness(args: argparse.Namespace, reports: dict[str, tuple[int, dict[str, int]]]) -> None:
+    """Say how much of what the nodes published the bag holds (pnmpc_ros.bag.completeness): a
+    thin bag must not pass for a whole one."""
+    from ..bag import BagError
+    from ..bag.completeness import completeness, summary_line
+
+    try:
+        line, lost = summary_line(completeness(args.record, reports))
+    except BagError as exc:
+        print(f"pnmpc start: warning: {args.record}: could not check the recording ({exc})", file=sys.stderr)
+        return
+    if lost:
+        why = (
+            "; in realtime the recorder runs below the loop's nodes and gets the CPU they leave "
+            "(docs/performance.md, Recording)"
+            if args.mode == "realtime"
+            else ""
+        )
+        print(f"pnmpc start: warning: {args.record}: {line}{why}", file=sys.stderr, flush=True)
+    elif not args.quiet:
+        print(f"pnmpc start: {args.record}: {line}", flush=True)
 
 
 def _start_and_watch(

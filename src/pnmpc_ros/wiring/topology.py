@@ -193,9 +193,13 @@ NODE_STATUS = Topic(
     EVERY_NODE,
     "4 Hz (wall), per node",
     RELIABLE,
-    "per node: how many messages it has published on each of its topics, and refused on each (per reason)",
+    "per node: how many messages it has published on each of its topics (as of `sent_at_ns`, the wall clock), "
+    "and refused on each (per reason)",
     realtime_qos=HEARTBEAT,
 )
+#: The node status key of the wall time (ns since the epoch, the clock DDS stamps messages with)
+#: that its publication counts are as of: a bag's messages compare against it.
+NODE_STATUS_SENT_AT = "sent_at_ns"
 ROBOT_DESCRIPTION = Topic(
     "/robot_description",
     "std_msgs/msg/String",
