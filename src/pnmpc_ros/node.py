@@ -13,6 +13,7 @@ node also ends when the script dies (:mod:`pnmpc_ros.lifeline`).
 
 from __future__ import annotations
 
+import contextlib
 import faulthandler
 import os
 import signal
@@ -70,7 +71,8 @@ def refuse(text: str) -> None:
 def main(argv: list[str] | None = None, stop: StopRequest | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     stop = StopRequest() if stop is None else stop
-    faulthandler.enable()  # a crash in rclpy's C++ side leaves the Python stacks on stderr
+    with contextlib.suppress(ValueError, OSError):  # a stderr with no file (a test's capture)
+        faulthandler.enable()  # a crash in rclpy's C++ side leaves the Python stacks on stderr
     # Importing pnmpc_ros (this package) has pointed the ament index at the PyPI ROS wheels.
     import rclpy
     from rclpy.executors import ExternalShutdownException

@@ -16,6 +16,7 @@ outright.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import faulthandler
 import os
 import signal
@@ -453,7 +454,8 @@ def _busy(monitor: Monitor, names: set[str], stop: Stop) -> list[str]:
 def main(argv: Sequence[str] | None = None) -> int:
     # A crash in rclpy's C++ side (one SIGSEGV of the script was seen in CI, after a node's death,
     # not reproduced since) then leaves the Python stacks of every thread on stderr.
-    faulthandler.enable()
+    with contextlib.suppress(ValueError, OSError):  # a stderr with no file (a test's capture)
+        faulthandler.enable()
     args = build_parser().parse_args(argv)
     params_file = Path(args.params_file)
     if not params_file.is_file():
