@@ -389,6 +389,18 @@ def model() -> RobotModel:
     return RobotModel.from_yaml(CONFIG / "robot.yaml")
 
 
+def as_message(topic: Any, msg: Any) -> Any:
+    """What a node published on ``topic``, as its subscribers get it: the hot path publishes
+    serialised bytes (pnmpc_ros.wiring.cdr), which rclpy decodes here."""
+    if not isinstance(msg, bytes):
+        return msg
+    from rclpy.serialization import deserialize_message
+
+    from pnmpc_ros.bag.types import message_class
+
+    return deserialize_message(msg, message_class(topic.type))
+
+
 def write_yaml(path: Path, data: object) -> Path:
     path.write_text(yaml.safe_dump(data, sort_keys=False))
     return path

@@ -23,7 +23,7 @@ from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import strategies as st
 from rosgraph_msgs.msg import Clock
 
-from conftest import CONFIG
+from conftest import CONFIG, as_message
 from plant_sim.plant import Plant, load_plant_settings
 from pnmpc_core.controller import ControllerSettings, load_controller_settings
 from pnmpc_core.model import RobotModel, initial_task_pose, kinetic_energy, mass_matrix
@@ -86,6 +86,7 @@ class GatedLoop:
 
         class _Pub:
             def publish(self, msg: Any) -> None:
+                msg = as_message(topic, msg)
                 loop.queue.append((topic.name, msg))
                 loop.log[topic.name].append(msg)
 

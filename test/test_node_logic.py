@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from rosgraph_msgs.msg import Clock
 
-from conftest import CONFIG
+from conftest import CONFIG, as_message
 from plant_sim.plant import Plant, load_plant_settings
 from pnmpc_core.controller import ControllerSettings, load_controller_settings
 from pnmpc_core.model import RobotModel, initial_task_pose
@@ -35,11 +35,14 @@ TS_NS = 2_000_000
 
 
 class FakePublisher:
-    def __init__(self, sent: list[Any]) -> None:
+    def __init__(self, sent: list[Any], topic: topo.Topic) -> None:
         self.sent = sent
+        self.topic = topic
+        self._seen: dict[int, tuple[Any, Any]] = {}  # a re-sent object decodes to the same message
 
     def publish(self, msg: Any) -> None:
-        self.sent.append(msg)
+        _, decoded = self._seen.setdefault(id(msg), (msg, as_message(self.topic, msg)))
+        self.sent.append(decoded)
 
 
 class FakePublishers:
@@ -49,7 +52,7 @@ class FakePublishers:
         self.sent: dict[str, list[Any]] = defaultdict(list)
 
     def __call__(self, topic: topo.Topic) -> FakePublisher:
-        return FakePublisher(self.sent[topic.name])
+        return FakePublisher(self.sent[topic.name], topic)
 
     def stamps(self, topic: topo.Topic) -> list[int]:
         return [m.from_stamp(msg.header.stamp) for msg in self.sent[topic.name]]
@@ -76,6 +79,7 @@ class Bus:
 
         class _Pub:
             def publish(self, msg: Any) -> None:
+                msg = as_message(topic, msg)
                 bus.queue.append((topic.name, msg))
                 bus.log[topic.name].append(msg)
 

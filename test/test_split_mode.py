@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from conftest import CONFIG, Procs, domain, ros_env, suite_params
+from conftest import CONFIG, Procs, as_message, domain, ros_env, suite_params
 from plant_sim.plant import Plant, load_plant_settings
 from pnmpc_core.controller import ControllerSettings, GainSettings, load_controller_settings
 from pnmpc_core.errors import PnmpcError
@@ -48,7 +48,7 @@ class Sent:
 
         class _Pub:
             def publish(self, msg: Any) -> None:
-                box.append(msg)
+                box.append(as_message(topic, msg))
 
         return _Pub()
 

@@ -9,6 +9,7 @@ that time (the MPC/MRT split of OCS2).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,18 +28,20 @@ class Plan:
     a_b: np.ndarray  # (n_task,): the acceleration bias of this sample's F_s
 
     def __post_init__(self) -> None:
-        nb = len(self.blocking)
-        if nb == 0 or any(b < 1 for b in self.blocking):
-            raise PnmpcError(f"plan: block lengths {list(self.blocking)} must be >= 1, at least one")
-        if not (self.sample_time_s > 0 and np.isfinite(self.sample_time_s)):
+        # Checked at every controller sample and every plan taken: scalar checks in plain Python.
+        blocking, du, a_b = self.blocking, self.du, self.a_b
+        nb = len(blocking)
+        if nb == 0 or min(blocking) < 1:
+            raise PnmpcError(f"plan: block lengths {list(blocking)} must be >= 1, at least one")
+        if not (self.sample_time_s > 0 and math.isfinite(self.sample_time_s)):
             raise PnmpcError(f"plan: sample time {self.sample_time_s} s must be positive")
-        if not np.isfinite(self.t):
+        if not math.isfinite(self.t):
             raise PnmpcError(f"plan: stamp {self.t} s is not finite")
-        if self.du.ndim != 2 or self.du.shape[0] != nb:
-            raise PnmpcError(f"plan: du must be {nb} blocks x n_task, got shape {self.du.shape}")
-        if self.a_b.shape != (self.du.shape[1],):
-            raise PnmpcError(f"plan: a_b must have {self.du.shape[1]} values, got shape {self.a_b.shape}")
-        if not (np.all(np.isfinite(self.du)) and np.all(np.isfinite(self.a_b))):
+        if du.ndim != 2 or du.shape[0] != nb:
+            raise PnmpcError(f"plan: du must be {nb} blocks x n_task, got shape {du.shape}")
+        if a_b.shape != (du.shape[1],):
+            raise PnmpcError(f"plan: a_b must have {du.shape[1]} values, got shape {a_b.shape}")
+        if not (np.isfinite(du).all() and np.isfinite(a_b).all()):
             raise PnmpcError("plan: du and a_b must be finite")
 
     @property

@@ -210,18 +210,22 @@ class Eq23Reference(_HoldBase):
         super().__init__(layout, mu_hold)
         self.pos = layout.ee_position_slice(layout.arm_index(arm))
         self.p = p
+        self._xy = slice(self.pos.start, self.pos.start + 2)
+        self._c0 = np.array([p.x0, p.y0])
+        self._phase = np.array([0.0, p.phi0])  # x, y
 
     def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         t = np.atleast_1d(np.asarray(t, dtype=float))
         mu, mud, mudd = self._hold(t)
         p = self.p
-        s = self.pos
-        for k, (c0, phase) in enumerate(((p.x0, 0.0), (p.y0, p.phi0))):
-            an, ap = p.wn * t + phase, p.wp * t + phase
-            mu[:, s.start + k] = c0 + p.a * (np.sin(an) + np.sin(ap))
-            mud[:, s.start + k] = p.a * (p.wn * np.cos(an) + p.wp * np.cos(ap))
-            mudd[:, s.start + k] = -p.a * (p.wn**2 * np.sin(an) + p.wp**2 * np.sin(ap))
-        mu[:, s.start + 2] = p.z0
+        # x and y at once, (len(t), 2): the controller samples this at every step.
+        an = p.wn * t[:, None] + self._phase
+        ap = p.wp * t[:, None] + self._phase
+        sn, sp = np.sin(an), np.sin(ap)
+        mu[:, self._xy] = self._c0 + p.a * (sn + sp)
+        mud[:, self._xy] = p.a * (p.wn * np.cos(an) + p.wp * np.cos(ap))
+        mudd[:, self._xy] = -p.a * (p.wn**2 * sn + p.wp**2 * sp)
+        mu[:, self.pos.start + 2] = p.z0
         return mu, mud, mudd
 
 

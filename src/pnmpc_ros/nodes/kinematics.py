@@ -44,7 +44,7 @@ class KinematicsLogic(StateLogic):
         ns, q, v = state
         task_kinematics(self.model, self.ws, q, v)
         outputs: list[tuple[Publisher, Any]] = [
-            (self.p_state, m.task_vector_msg(self.layout, ns, self.ws.mu, self.ws.mudot)),
+            (self.p_state, m.task_vector_cdr(self.layout, ns, self.ws.mu, self.ws.mudot)),
             (self.p_jac, m.matrix_msg(self.ws.J, "task", "nu")),
             (self.p_jdv, m.vector_msg(self.ws.Jdot @ v, "task")),
         ]

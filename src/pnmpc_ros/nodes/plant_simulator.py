@@ -19,7 +19,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from plant_sim.errors import PlantError
@@ -307,15 +306,17 @@ class PlantLogic(SampleLogic):
         q, v = meas.q(), meas.v()
         if self.tracker is not None and (self.tracker.meter.samples == 0 or ns * 1e-9 > self.tracker.meter.t_last):
             self.tracker.add(ns * 1e-9, meas.ee_position)
+        # Serialised here (pnmpc_ros.wiring.cdr): a third of the cost of rclpy building and
+        # serialising each message, on the loop's critical path.
         msgs: list[tuple[Publisher, Any]] = [
-            (self.p_js, m.joint_state_msg(self.layout, ns, q[7:], v[6:], self.plant.applied_tau[6:])),
-            (self.p_odom, m.odom_msg(ns, q[:7], v[:6])),
+            (self.p_js, m.joint_state_cdr(self.layout, ns, q[7:], v[6:], self.plant.applied_tau[6:])),
+            (self.p_odom, m.odom_cdr(ns, q[:7], v[:6])),
         ]
         if self.k % self.settings.clock_every == 0 or self._sent_at < 0 or self.done:
-            msgs.append((self.p_clock, Clock(clock=m.to_stamp(ns))))
+            msgs.append((self.p_clock, m.clock_cdr(ns)))
         for i, p in enumerate(self.p_ee):
-            msgs.append((p, m.pose_msg(ns, topo.WORLD_FRAME, meas.ee_position[i], meas.ee_quaternion[i])))
-        msgs.append((self.p_contact, m.wrench_msg(ns, meas.contact_force)))
+            msgs.append((p, m.pose_cdr(ns, topo.WORLD_FRAME, meas.ee_position[i], meas.ee_quaternion[i])))
+        msgs.append((self.p_contact, m.wrench_cdr(ns, meas.contact_force)))
         return msgs
 
     def _publish_sample(self, sampled_at: float | None = None, msgs: list[tuple[Publisher, Any]] | None = None) -> None:
@@ -541,9 +542,7 @@ class PlantLogic(SampleLogic):
         meas = self.plant.measure()
         self.tau = self.servo.tick(self.ns, meas.q(), meas.v())
         # Signed: the process model takes the servo's commands only (an intruder's would skew its bias).
-        self.p_servo_cmd.publish(
-            self.authority.sign(m.command_msg(self.layout, self.ns, self.tau), topo.SERVO_COMMAND.name)
-        )
+        self.p_servo_cmd.publish(self.authority.command_cdr(self.layout, self.ns, self.tau, topo.SERVO_COMMAND.name))
         if self.k % self.servo_every == 0:
             self.publish_servo_status()
         now = self.now()
@@ -568,7 +567,7 @@ class PlantLogic(SampleLogic):
         message = f"F_s alone: {d.stale_reason}" if d.stale else "plan applied"
         recent = 0 if self.finished() else SERVO_STATUS_RECENT
         vals = [("t", self.ns * 1e-9), *self.servo.values(recent), ("overruns", self.counts["overruns"])]
-        self.p_servo_diag.publish(m.diagnostics_msg(self.ns, f"{topo.PLANT}/servo", level, message, vals))
+        self.p_servo_diag.publish(m.diagnostics_cdr(self.ns, f"{topo.PLANT}/servo", level, message, vals))
 
     def _watch(self, commanded: bool) -> None:
         """The realtime watchdog: into SAFE after command_timeout_samples ticks in a row without
@@ -612,7 +611,7 @@ class PlantLogic(SampleLogic):
             *self.rejections.values(),
         ]
         message = "SAFE" if self.safe else "stalled" if self.stalled else "commands"
-        self.p_diag.publish(m.diagnostics_msg(self.ns, topo.PLANT, level, message, vals))
+        self.p_diag.publish(m.diagnostics_cdr(self.ns, topo.PLANT, level, message, vals))
 
 
 class PlantSimulator(SuiteNode):

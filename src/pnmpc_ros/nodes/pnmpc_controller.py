@@ -227,10 +227,10 @@ class ControllerLogic(StateLogic):
         # is for the diagnostics.
         if self.servo:
             assert out.plan is not None
-            cmd: Any = self.authority.sign(m.plan_msg(self.layout, out.plan), topo.PLAN.name)
+            cmd = self.authority.plan_cdr(self.layout, out.plan)
             self.plans += 1
         else:
-            cmd = self.authority.sign(m.command_msg(self.layout, ns, out.tau))
+            cmd = self.authority.command_cdr(self.layout, ns, out.tau)
         self.p_cmd.publish(cmd)
         dg = out.diagnostics
         self.fallbacks += bool(dg.fallback)
@@ -256,7 +256,7 @@ class ControllerLogic(StateLogic):
             ("rejected", self.rejections.total),
             *self.rejections.values(),
         ]
-        diag = m.diagnostics_msg(ns, topo.CONTROLLER, 1 if dg.fallback else 0, dg.status, vals)
+        diag = m.diagnostics_cdr(ns, topo.CONTROLLER, 1 if dg.fallback else 0, dg.status, vals)
         self.p_diag.publish(diag)
         self._outputs = [(self.p_cmd, cmd), (self.p_diag, diag)]
         self.done_ns = ns
@@ -272,7 +272,7 @@ class ControllerLogic(StateLogic):
             text = f"sample {ns * 1e-9:.4f} s: {reason}; no plan sent"  # rclpy's logger takes no arguments
             self.rejections.log.error(text)
             vals0: list[tuple[str, object]] = [("fallback", True), ("fallback_reason", reason), ("plans", self.plans)]
-            diag0 = m.diagnostics_msg(ns, topo.CONTROLLER, 2, "no plan", vals0)
+            diag0 = m.diagnostics_cdr(ns, topo.CONTROLLER, 2, "no plan", vals0)
             self.p_diag.publish(diag0)
             self._outputs = [(self.p_diag, diag0)]
             self.done_ns = ns
@@ -283,7 +283,7 @@ class ControllerLogic(StateLogic):
         except Exception:  # q itself is the trouble: no damping, but no push either
             M = np.full((model.layout.n_v, model.layout.n_v), np.nan)
         tau = safe_damping_torque(M, v, model.torque_limits)
-        cmd = self.authority.sign(m.command_msg(self.layout, ns, tau))
+        cmd = self.authority.command_cdr(self.layout, ns, tau)
         self.p_cmd.publish(cmd)
         self.safe_commands += 1
         self.last_safe_reason = reason
@@ -297,7 +297,7 @@ class ControllerLogic(StateLogic):
             ("fallbacks", self.fallbacks),
             ("variant", self.settings.variant),
         ]
-        diag = m.diagnostics_msg(ns, topo.CONTROLLER, 2, "safe command", vals)
+        diag = m.diagnostics_cdr(ns, topo.CONTROLLER, 2, "safe command", vals)
         self.p_diag.publish(diag)
         self._outputs = [(self.p_cmd, cmd), (self.p_diag, diag)]
         self.done_ns = ns

@@ -81,7 +81,7 @@ class ProcessModelLogic(StateLogic):
         tau = self.tau
         y_m = self.process.output(*self.process.predict(q, v, tau))
         n, ns = self.layout.n_task, k + self.Ts_ns
-        msg = m.task_vector_msg(self.layout, ns, y_m[:n], y_m[n:])
+        msg = m.task_vector_cdr(self.layout, ns, y_m[:n], y_m[n:])
         self.y_m[ns] = (y_m, msg)
         while len(self.y_m) > HISTORY:
             self.y_m.popitem(last=False)
@@ -105,10 +105,10 @@ class ProcessModelLogic(StateLogic):
         if ns in self.y_m:
             y_m, out = self.y_m[ns]
             d = bias(self.model, self.process.output(q, v), y_m)
-            b = m.task_vector_msg(self.layout, ns, d[:n], d[n:])
+            b = m.task_vector_cdr(self.layout, ns, d[:n], d[n:])
             self.p_bias.publish(b)
         else:  # the first sample: nothing predicted it
-            out, b = m.task_vector_msg(self.layout, ns, None, None), m.task_vector_msg(self.layout, ns, None, None)
+            out = b = m.task_vector_cdr(self.layout, ns, None, None)
             self.p_out.publish(out)
             self.p_bias.publish(b)
         self._outputs = [(self.p_out, out), (self.p_bias, b)]  # what a re-sent sample re-sends

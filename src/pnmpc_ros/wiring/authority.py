@@ -25,16 +25,21 @@ import hmac
 import os
 import secrets
 import struct
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from typing import TypeAlias, TypeVar
 
 import numpy as np
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
+from pnmpc_core.model import TaskLayout
+from pnmpc_core.plan import Plan
+
 from ..errors import SuiteError
+from . import messages as m
 from . import topology as topo
-from .messages import MessageError
+from .cdr import TrajectoryPoint
+from .messages import MessageError, duration_ns
 
 #: What is signed: commands (/pnmpc/command, /servo/command) and split mode's plans (/pnmpc/plan).
 Signed: TypeAlias = JointState | JointTrajectory
@@ -91,25 +96,67 @@ class CommandAuthority:
     def enabled(self) -> bool:
         return self._key is not None
 
-    def _code(self, msg: Signed, topic: str) -> str:
-        """The code over the topic's name (a command's code is no good as a servo command's), the
-        stamp and what the message says: a command's names and efforts; a plan's coordinates and,
-        per point, its time and every value."""
+    def _mac(self, topic: str, stamp: tuple[int, int], names: Sequence[str]) -> hmac.HMAC:
         if self._key is None:
             raise SuiteError("an open CommandAuthority has no code to compute")
         mac = hmac.new(self._key, digestmod=hashlib.sha256)
         mac.update(topic.encode() + b"\0")
-        mac.update(struct.pack("<iI", msg.header.stamp.sec, msg.header.stamp.nanosec))
-        if isinstance(msg, JointTrajectory):
-            mac.update("\0".join(msg.joint_names).encode() + b"\1")
-            for p in msg.points:
-                mac.update(struct.pack("<iI", p.time_from_start.sec, p.time_from_start.nanosec))
-                for values in (p.positions, p.velocities, p.accelerations, p.effort):
-                    mac.update(struct.pack("<I", len(values)) + np.asarray(values, dtype="<f8").tobytes())
-        else:
-            mac.update("\0".join(msg.name).encode() + b"\1")
-            mac.update(np.asarray(msg.effort, dtype="<f8").tobytes())
+        mac.update(struct.pack("<iI", *stamp))
+        mac.update("\0".join(names).encode() + b"\1")
+        return mac
+
+    def command_code(
+        self, topic: str, stamp: tuple[int, int], names: Sequence[str], effort: Sequence[float] | np.ndarray
+    ) -> str:
+        """The code of a command over the topic's name (a command's code is no good as a servo
+        command's), its stamp (sec, nanosec), names and efforts."""
+        mac = self._mac(topic, stamp, names)
+        mac.update(np.asarray(effort, dtype="<f8").tobytes())
         return mac.hexdigest()[:TAG_HEX]
+
+    def plan_code(
+        self, topic: str, stamp: tuple[int, int], names: Sequence[str], points: Sequence[TrajectoryPoint]
+    ) -> str:
+        """The code of a plan over the topic's name, its stamp (sec, nanosec), coordinates and,
+        per point, its time and every value."""
+        mac = self._mac(topic, stamp, names)
+        for t_ns, *arrays in points:
+            mac.update(struct.pack("<iI", t_ns // 1_000_000_000, t_ns % 1_000_000_000))
+            for values in arrays:
+                a = np.zeros(0) if values is None else np.asarray(values, dtype="<f8")
+                mac.update(struct.pack("<I", a.size) + a.tobytes())
+        return mac.hexdigest()[:TAG_HEX]
+
+    def _code(self, msg: Signed, topic: str) -> str:
+        stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
+        if isinstance(msg, JointTrajectory):
+            points = [
+                (duration_ns(p.time_from_start), p.positions, p.velocities, p.accelerations, p.effort)
+                for p in msg.points
+            ]
+            return self.plan_code(topic, stamp, msg.joint_names, points)
+        return self.command_code(topic, stamp, msg.name, msg.effort)
+
+    def signed_frame(self, frame: str, code: Callable[[], str]) -> str:
+        """``frame`` with the code ``code()`` gives after it (unchanged when open): the
+        ``header.frame_id`` of a message serialised without a message object."""
+        return frame if self._key is None else f"{frame}{TAG_SEP}{code()}"
+
+    def command_cdr(self, layout: TaskLayout, ns: int, tau: np.ndarray, topic: str = topo.COMMAND.name) -> bytes:
+        """:func:`messages.command_msg`, signed for ``topic``, serialised."""
+        names = m.command_names_block(layout).names
+        stamp = (ns // 1_000_000_000, ns % 1_000_000_000)
+        frame = self.signed_frame(topo.BASE_FRAME, lambda: self.command_code(topic, stamp, names, tau))
+        return m.command_cdr(layout, ns, tau, frame)
+
+    def plan_cdr(self, layout: TaskLayout, plan: Plan, topic: str = topo.PLAN.name) -> bytes:
+        """:func:`messages.plan_msg`, signed for ``topic``, serialised."""
+        points = m.plan_points(plan)
+        names = m.task_names_block(layout).names
+        ns = m.stamp_ns(plan.t)
+        stamp = (ns // 1_000_000_000, ns % 1_000_000_000)
+        frame = self.signed_frame(topo.WORLD_FRAME, lambda: self.plan_code(topic, stamp, names, points))
+        return m.plan_cdr(layout, plan, points, frame)
 
     def sign(self, msg: S, topic: str = topo.COMMAND.name) -> S:
         """``msg``, for ``topic``, with its code after the frame (unchanged when open)."""

@@ -1,11 +1,14 @@
 """Conversions between the core's numpy arrays and standard ROS 2 messages.
 
 Pure functions; every parser validates and raises :class:`MessageError` naming what is wrong,
-so that a node can count and reject a malformed message instead of integrating it.
+so that a node can count and reject a malformed message instead of integrating it. What a
+sample publishes on the hot path has a second builder, ``*_cdr``, that gives the same message
+serialised (:mod:`pnmpc_ros.wiring.cdr`), for a publisher to send as it is.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from array import array
 from collections.abc import Sequence
@@ -25,6 +28,7 @@ from pnmpc_core.model import TaskLayout
 from pnmpc_core.plan import Plan
 
 from ..errors import SuiteError
+from . import cdr
 from .topology import BASE_COMMAND_NAMES, BASE_FRAME, WORLD_FRAME
 
 #: A reference window longer than this is refused (the generator sends a few dozen points).
@@ -66,6 +70,20 @@ def command_names(layout: TaskLayout) -> list[str]:
     return list(BASE_COMMAND_NAMES) + list(layout.joint_names)
 
 
+@functools.lru_cache(maxsize=32)
+def names_block(names: tuple[str, ...]) -> cdr.StringsBlock:
+    """A constant name list, encoded once (per alignment) for the ``*_cdr`` builders."""
+    return cdr.StringsBlock(names)
+
+
+def command_names_block(layout: TaskLayout) -> cdr.StringsBlock:
+    return names_block(tuple(BASE_COMMAND_NAMES) + tuple(layout.joint_names))
+
+
+def task_names_block(layout: TaskLayout) -> cdr.StringsBlock:
+    return names_block(tuple(task_names(layout)))
+
+
 # ---- actuator command ---------------------------------------------------------------------------
 
 
@@ -76,6 +94,11 @@ def command_msg(layout: TaskLayout, ns: int, tau: np.ndarray) -> JointState:
     msg.name = command_names(layout)
     msg.effort = _f64(tau)
     return msg
+
+
+def command_cdr(layout: TaskLayout, ns: int, tau: np.ndarray, frame_id: str = BASE_FRAME) -> bytes:
+    """:func:`command_msg`, serialised; ``frame_id`` carries a signature where there is one."""
+    return cdr.joint_state(ns, frame_id, command_names_block(layout), None, None, tau)
 
 
 def parse_command(layout: TaskLayout, msg: JointState) -> np.ndarray:
@@ -112,6 +135,11 @@ def joint_state_msg(layout: TaskLayout, ns: int, q_j: np.ndarray, v_j: np.ndarra
     return msg
 
 
+def joint_state_cdr(layout: TaskLayout, ns: int, q_j: np.ndarray, v_j: np.ndarray, tau_j: np.ndarray) -> bytes:
+    """:func:`joint_state_msg`, serialised."""
+    return cdr.joint_state(ns, BASE_FRAME, names_block(tuple(layout.joint_names)), q_j, v_j, tau_j)
+
+
 def odom_msg(ns: int, q_base: np.ndarray, v_base: np.ndarray) -> Odometry:
     msg = Odometry()
     msg.header.stamp = to_stamp(ns)
@@ -124,6 +152,11 @@ def odom_msg(ns: int, q_base: np.ndarray, v_base: np.ndarray) -> Odometry:
     lin.x, lin.y, lin.z = (float(x) for x in v_base[0:3])
     ang.x, ang.y, ang.z = (float(x) for x in v_base[3:6])
     return msg
+
+
+def odom_cdr(ns: int, q_base: np.ndarray, v_base: np.ndarray) -> bytes:
+    """:func:`odom_msg`, serialised."""
+    return cdr.odometry(ns, WORLD_FRAME, BASE_FRAME, q_base[0:7], v_base[0:6])
 
 
 def parse_joint_state(layout: TaskLayout, js: JointState) -> tuple[np.ndarray, np.ndarray]:
@@ -197,6 +230,21 @@ def wrench_msg(ns: int, force: np.ndarray) -> WrenchStamped:
     return msg
 
 
+def pose_cdr(ns: int, frame: str, position: np.ndarray, quat_xyzw: np.ndarray) -> bytes:
+    """:func:`pose_msg`, serialised."""
+    return cdr.pose_stamped(ns, frame, position, quat_xyzw)
+
+
+def wrench_cdr(ns: int, force: np.ndarray) -> bytes:
+    """:func:`wrench_msg`, serialised."""
+    return cdr.wrench_stamped(ns, WORLD_FRAME, force, np.zeros(3))
+
+
+def clock_cdr(ns: int) -> bytes:
+    """rosgraph_msgs/Clock at ``ns``, serialised."""
+    return cdr.clock(ns)
+
+
 # ---- task-space vectors ----------------------------------------------------------------------------
 
 
@@ -212,6 +260,13 @@ def task_vector_msg(
         msg.position = _f64(position)
         msg.velocity = _f64(velocity)
     return msg
+
+
+def task_vector_cdr(layout: TaskLayout, ns: int, position: np.ndarray | None, velocity: np.ndarray | None) -> bytes:
+    """:func:`task_vector_msg`, serialised."""
+    if position is None or velocity is None:
+        return cdr.joint_state(ns, WORLD_FRAME, names_block(()), None, None, None)
+    return cdr.joint_state(ns, WORLD_FRAME, task_names_block(layout), position, velocity, None)
 
 
 def parse_task_vector(layout: TaskLayout, msg: JointState) -> np.ndarray | None:
@@ -303,7 +358,7 @@ def parse_reference(
 MAX_PLAN_BLOCKS = 200
 
 
-def _duration_ns(d: Any) -> int:
+def duration_ns(d: Any) -> int:
     return int(d.sec) * 1_000_000_000 + int(d.nanosec)
 
 
@@ -327,6 +382,26 @@ def plan_msg(layout: TaskLayout, plan: Plan) -> JointTrajectory:
     return msg
 
 
+def plan_points(plan: Plan) -> list[cdr.TrajectoryPoint]:
+    """The points of :func:`plan_msg` (time_from_start in ns, positions, velocities,
+    accelerations, effort), for :func:`plan_cdr` and the plan's signature."""
+    Ts_ns = stamp_ns(plan.sample_time_s)
+    starts = np.concatenate([[0], np.cumsum(plan.blocking)])
+    nb = len(plan.blocking)
+    return [
+        (int(j) * Ts_ns, None, None, plan.a_b, plan.du[b]) if b < nb else (int(j) * Ts_ns, None, None, None, None)
+        for b, j in enumerate(starts)
+    ]
+
+
+def plan_cdr(
+    layout: TaskLayout, plan: Plan, points: Sequence[cdr.TrajectoryPoint], frame_id: str = WORLD_FRAME
+) -> bytes:
+    """:func:`plan_msg`, serialised, from its :func:`plan_points`; ``frame_id`` carries a signature
+    where there is one."""
+    return cdr.joint_trajectory(stamp_ns(plan.t), frame_id, task_names_block(layout), points)
+
+
 def parse_plan(layout: TaskLayout, msg: JointTrajectory, Ts_ns: int) -> Plan:
     """The plan a message carries; MessageError for the wrong coordinates, block times that are
     not increasing whole samples from 0, wrong sizes, a bias that changes between blocks, or
@@ -336,7 +411,7 @@ def parse_plan(layout: TaskLayout, msg: JointTrajectory, Ts_ns: int) -> Plan:
     n = len(msg.points)
     if not 2 <= n <= MAX_PLAN_BLOCKS + 1:
         raise MessageError(f"plan has {n} points (2 to {MAX_PLAN_BLOCKS + 1}: the blocks and the horizon's end)")
-    times = [_duration_ns(p.time_from_start) for p in msg.points]
+    times = [duration_ns(p.time_from_start) for p in msg.points]
     if times[0] != 0 or any(t % Ts_ns for t in times) or any(b <= a for a, b in pairwise(times)):
         raise MessageError(f"plan points must start at 0 and increase by whole samples of {Ts_ns * 1e-6:g} ms")
     blocks, last = msg.points[:-1], msg.points[-1]
@@ -363,6 +438,16 @@ def diagnostics_msg(
     msg.header.stamp = to_stamp(ns)
     msg.header.frame_id = BASE_FRAME
     st = DiagnosticStatus(level=bytes([level]), name=name, message=message, hardware_id="pnmpc")
-    st.values = [KeyValue(key=k, value=repr(v) if isinstance(v, float) else str(v)) for k, v in values]
+    st.values = [KeyValue(key=k, value=diagnostic_value_text(v)) for k, v in values]
     msg.status = [st]
     return msg
+
+
+def diagnostic_value_text(v: object) -> str:
+    return repr(v) if isinstance(v, float) else str(v)
+
+
+def diagnostics_cdr(ns: int, name: str, level: int, message: str, values: Sequence[tuple[str, object]]) -> bytes:
+    """:func:`diagnostics_msg`, serialised."""
+    texts = [(k, diagnostic_value_text(v)) for k, v in values]
+    return cdr.diagnostic_array(ns, BASE_FRAME, level, name, message, "pnmpc", texts)
