@@ -3,13 +3,17 @@ pnmpc_ros.wiring.messages builds, as rclpy and as rosbags (an independent CDR de
 
 from __future__ import annotations
 
+import contextlib
+import math
 from typing import Any
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from rclpy.serialization import deserialize_message
+from nav_msgs.msg import Odometry
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import JointState
 
 from pnmpc_core.description import default_config_dir
 from pnmpc_core.model import RobotModel
@@ -38,9 +42,10 @@ def _rosbags_decode(raw: bytes, type_name: str) -> Any:
 
 
 def _same(raw: bytes, msg: Any, type_name: str) -> None:
-    """rclpy decodes ``raw`` to ``msg``, and rosbags decodes it to the same fields."""
+    """rclpy decodes ``raw`` to ``msg`` as rclpy itself sends it (a string cut at a NUL), and
+    rosbags decodes it to the same fields."""
     back = deserialize_message(raw, type(msg))
-    assert back == msg
+    assert back == deserialize_message(serialize_message(msg), type(msg))
     theirs = _rosbags_decode(raw, type_name)
     assert theirs.header.stamp.sec == msg.header.stamp.sec
     assert theirs.header.stamp.nanosec == msg.header.stamp.nanosec
@@ -154,10 +159,14 @@ def test_the_serialised_diagnostics_are_the_message(
     raw = m.diagnostics_cdr(ns, name, level, message, values)
     _same(raw, m.diagnostics_msg(ns, name, level, message, values), "diagnostic_msgs/msg/DiagnosticArray")
     theirs = _rosbags_decode(raw, "diagnostic_msgs/msg/DiagnosticArray")
-    texts = [(k, m.diagnostic_value_text(v)) for k, v in values]
+
+    def cut(text: str) -> str:  # what a ROS string carries of one with a NUL
+        return text.split("\0", 1)[0]
+
+    texts = [(cut(k), cut(m.diagnostic_value_text(v))) for k, v in values]
     assert [(kv.key, kv.value) for kv in theirs.status[0].values] == texts
     assert theirs.status[0].level == level
-    assert theirs.status[0].name == name
+    assert theirs.status[0].name == cut(name)
 
 
 def test_a_constant_name_list_encodes_alike_at_every_alignment() -> None:
@@ -172,3 +181,120 @@ def test_a_constant_name_list_encodes_alike_at_every_alignment() -> None:
         w.f64_seq(None)
         w.f64_seq(None)
         assert cached == w.bytes()
+
+
+# ---- reading the state in place ----------------------------------------------------------------
+
+
+def _outcome(f: Any, *args: Any) -> Any:
+    """f's answer, or the MessageError it raises (by its text): what must agree."""
+    try:
+        ns, (a, b) = f(*args)
+        return ns, a.tolist(), b.tolist()
+    except m.MessageError as exc:
+        return "MessageError", str(exc)
+
+
+def _rclpy_way_js(raw: bytes) -> tuple[int, tuple[np.ndarray, np.ndarray]]:
+    msg = m.deserialize(raw, JointState)
+    return m.from_stamp(msg.header.stamp), m.parse_joint_state(LAYOUT, msg)
+
+
+def _rclpy_way_odom(raw: bytes) -> tuple[int, tuple[np.ndarray, np.ndarray]]:
+    msg = m.deserialize(raw, Odometry)
+    return m.from_stamp(msg.header.stamp), m.parse_odom(msg)
+
+
+anything = st.floats(width=64)  # NaN and infinities too
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    ns=stamps,
+    values=st.lists(anything, min_size=3 * N_J, max_size=3 * N_J),
+    frame=st.sampled_from([topo.BASE_FRAME, topo.WORLD_FRAME, "", "base_linkx"]),
+    shuffle=st.booleans(),
+    short=st.booleans(),
+    ours=st.booleans(),
+)
+def test_joint_states_read_in_place_give_what_rclpy_and_the_parser_give(
+    ns: int, values: list[float], frame: str, shuffle: bool, short: bool, ours: bool
+) -> None:
+    a = np.array(values).reshape(3, N_J)
+    names = list(LAYOUT.joint_names)
+    if shuffle:
+        names = names[1:] + names[:1]
+    if short:
+        names = names[:-1]
+        a = a[:, :-1]
+    if ours:
+        raw = cdr.joint_state(ns, frame, cdr.StringsBlock(names), a[0], a[1], a[2])
+    else:
+        msg = JointState(name=names, position=a[0].tolist(), velocity=a[1].tolist(), effort=a[2].tolist())
+        msg.header.stamp, msg.header.frame_id = m.to_stamp(ns), frame
+        raw = serialize_message(msg)
+    assert _outcome(m.decode_joint_state, LAYOUT, raw) == _outcome(_rclpy_way_js, raw)
+
+
+@settings(max_examples=150, deadline=None)
+@given(
+    ns=stamps,
+    pose=st.lists(anything, min_size=7, max_size=7),
+    twist=st.lists(anything, min_size=6, max_size=6),
+    unit=st.booleans(),
+    frames=st.sampled_from([(topo.WORLD_FRAME, topo.BASE_FRAME), (topo.BASE_FRAME, topo.BASE_FRAME), ("world", "")]),
+    covariance=st.floats(allow_nan=False, allow_infinity=False),
+)
+def test_odometry_read_in_place_gives_what_rclpy_and_the_parser_give(
+    ns: int, pose: list[float], twist: list[float], unit: bool, frames: tuple[str, str], covariance: float
+) -> None:
+    p = np.array(pose)
+    norm = math.hypot(*p[3:7].tolist())
+    if unit and math.isfinite(norm) and norm > 1e-3:
+        p[3:7] /= norm
+    msg = m.odom_msg(ns, p, np.array(twist))
+    msg.header.frame_id, msg.child_frame_id = frames
+    msg.pose.covariance[0] = covariance
+    raw = serialize_message(msg)
+    assert _outcome(m.decode_odom, raw) == _outcome(_rclpy_way_odom, raw)
+    if frames == (topo.WORLD_FRAME, topo.BASE_FRAME):
+        assert _outcome(m.decode_odom, m.odom_cdr(ns, p, np.array(twist))) == _outcome(_rclpy_way_odom, raw)
+
+
+@settings(max_examples=200, deadline=None)
+@given(junk=st.binary(max_size=900), keep=st.integers(min_value=0, max_value=900))
+def test_bytes_that_are_no_state_message_are_refused_as_malformed(junk: bytes, keep: int) -> None:
+    good = m.joint_state_cdr(LAYOUT, 10**9, np.zeros(N_J), np.zeros(N_J), np.zeros(N_J))
+    for raw in (junk, good[:keep] + junk[: max(0, len(good) - keep)], good[:keep]):
+        for decode in (lambda r: m.decode_joint_state(LAYOUT, r), m.decode_odom):
+            with contextlib.suppress(m.MessageError):
+                decode(raw)
+
+
+def test_a_node_takes_the_state_serialised_or_decoded_alike(model: RobotModel) -> None:
+    """The same sample as bytes (ours, or rclpy's with other padding) or as a message is one
+    sample: a repeat, not a different duplicate; the step gets the same state."""
+    from pnmpc_ros.nodes.base import StateLogic
+
+    logic = StateLogic(LAYOUT, "lockstep", 2_000_000)
+    js_h, odom_h = (h for _, h in logic.handlers())
+    assert getattr(js_h, "takes_cdr", False)
+    assert getattr(odom_h, "takes_cdr", False)
+    q, v = model.initial_state()
+    ns = 4_000_000
+    js_b = m.joint_state_cdr(LAYOUT, ns, q[7:], v[6:], np.zeros(N_J))
+    odom_b = m.odom_cdr(ns, q[:7], v[:6])
+    js_h(js_b)
+    odom_h(odom_b)
+    assert logic.rejections.total == 0
+    q1, v1 = logic.state(ns)
+    np.testing.assert_array_equal(q1, q)
+    np.testing.assert_array_equal(v1, v)
+    padded = bytearray(js_b)
+    pad_at = 4 + 8 + 4 + len(topo.BASE_FRAME) + 1  # the padding after the frame's NUL
+    padded[pad_at : pad_at + 2] = b"\xab\xcd"
+    js_h(bytes(padded))  # other padding bytes: rclpy's writer leaves them unset
+    js_h(m.joint_state_msg(LAYOUT, ns, q[7:], v[6:], np.zeros(N_J)))  # the message itself
+    assert logic.rejections.total == 0
+    js_h(m.joint_state_cdr(LAYOUT, ns, q[7:] + 1e-3, v[6:], np.zeros(N_J)))
+    assert logic.rejections.total == 1  # a different state for the same stamp is refused

@@ -127,6 +127,17 @@ class StampedStore:
         return max((k for k in self._d if k <= ns), default=None)
 
 
+def _same_values(a: Any, b: Any) -> bool:
+    """Whether two parsed messages say the same: equal arrays (NaN-free) in equal tuples."""
+    if a is None or b is None:
+        return False
+    if isinstance(a, tuple) and isinstance(b, tuple):
+        return len(a) == len(b) and all(_same_values(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, np.ndarray) and isinstance(b, np.ndarray):
+        return a.shape == b.shape and bool(np.array_equal(a, b))
+    return False
+
+
 class SampleLogic:
     """The sample a node has handled, and what it re-sends when that sample comes again.
 
@@ -197,11 +208,14 @@ class SampleLogic:
 
         return handler
 
-    def admit(self, topic: topo.Topic, store: StampedStore, msg: Any, ns: int, *, span_ns: int = 0) -> bool:
+    def admit(
+        self, topic: topo.Topic, store: StampedStore, msg: Any, ns: int, *, span_ns: int = 0, parsed: Any = None
+    ) -> bool:
         """The stamp rules every sample topic follows: not before the newest handled sample (a
         message covering ``span_ns`` after its stamp may start before it), not further ahead of it
         than ``max_ahead_samples``, and no second, different message for a stamp already held (a
-        repeat of the same message is a re-send, and is let through)."""
+        repeat of the same message is a re-send, and is let through; a message held serialised
+        repeats one whose bytes differ, in padding, say, when what was ``parsed`` of the two is equal)."""
         if ns < 0:
             self.rejections.refuse(topic.name, "malformed", f"negative stamp {ns} ns")
             return False
@@ -221,26 +235,42 @@ class SampleLogic:
             )
             return False
         held = store.get(ns)
-        if held is not None and held is not msg and held != msg:
+        if held is not None and held is not msg and held != msg and not _same_values(store.parsed(ns), parsed):
             self.rejections.refuse(topic.name, "duplicate", f"a different message for stamp {ns * 1e-9:.4f} s")
             return False
         self.note_taken(ns)
         return True
 
     def stored(
-        self, topic: topo.Topic, store: StampedStore, parse: Callable[[Any], Any] | None = None, span_ns: int = 0
+        self,
+        topic: topo.Topic,
+        store: StampedStore,
+        parse: Callable[[Any], Any] | None = None,
+        span_ns: int = 0,
+        decode: Callable[[bytes], tuple[int, Any]] | None = None,
     ) -> Callable[[Any], None]:
         """A guarded handler that checks the stamp and the content (``parse`` raises MessageError,
-        or returns what the step will use), stores the message, then runs the step."""
+        or returns what the step will use), stores the message, then runs the step.
+
+        With ``decode`` (serialised bytes to (stamp, what ``parse`` gives), or MessageError) the
+        handler also takes the message serialised, and :meth:`SuiteNode.wire` subscribes it so:
+        rclpy's decoding of a message costs more than the rest of its delivery
+        (docs/performance.md)."""
 
         def take(msg: Any) -> None:
-            ns = m.from_stamp(msg.header.stamp)
-            parsed = parse(msg) if parse is not None else None
-            if self.admit(topic, store, msg, ns, span_ns=span_ns):
+            if decode is not None and isinstance(msg, bytes):
+                ns, parsed = decode(msg)
+            else:
+                ns = m.from_stamp(msg.header.stamp)
+                parsed = parse(msg) if parse is not None else None
+            if self.admit(topic, store, msg, ns, span_ns=span_ns, parsed=parsed):
                 store.put(msg, parsed, ns)
                 self.step()
 
-        return self.guarded(topic, take)
+        handler = self.guarded(topic, take)
+        if decode is not None:
+            handler.takes_cdr = True  # type: ignore[attr-defined]
+        return handler
 
     def step(self) -> None:
         """Act on whatever sample is complete; does nothing when none is."""
@@ -305,8 +335,16 @@ class StateLogic(SampleLogic):
 
     def handlers(self) -> list[tuple[topo.Topic, Callable[[Any], None]]]:
         return [
-            (topo.JOINT_STATES, self.stored(topo.JOINT_STATES, self.js, partial(m.parse_joint_state, self.layout))),
-            (topo.BASE_ODOM, self.stored(topo.BASE_ODOM, self.odom, m.parse_odom)),
+            (
+                topo.JOINT_STATES,
+                self.stored(
+                    topo.JOINT_STATES,
+                    self.js,
+                    partial(m.parse_joint_state, self.layout),
+                    decode=partial(m.decode_joint_state, self.layout),
+                ),
+            ),
+            (topo.BASE_ODOM, self.stored(topo.BASE_ODOM, self.odom, m.parse_odom, decode=m.decode_odom)),
         ]
 
     def state(self, ns: int) -> tuple[np.ndarray, np.ndarray]:
@@ -395,7 +433,9 @@ class SuiteNode(Node):
         logic.other_publishers = self._other_publishers
         logic.max_ahead_ns = self.params["max_ahead_samples"] * self.Ts_ns
         self._subscriptions: list[Subscription] = [
-            self.create_subscription(message_class(t.type), t.name, handler, t.qos_for(self.mode))
+            self.create_subscription(
+                message_class(t.type), t.name, handler, t.qos_for(self.mode), raw=getattr(handler, "takes_cdr", False)
+            )
             for t, handler in logic.handlers()
         ]
 

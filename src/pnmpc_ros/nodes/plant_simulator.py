@@ -22,7 +22,7 @@ import numpy as np
 from sensor_msgs.msg import JointState
 
 from plant_sim.errors import PlantError
-from plant_sim.plant import Plant, load_plant_settings
+from plant_sim.plant import Measurement, Plant, load_plant_settings
 from plant_sim.scenario.metrics import TrackingMeter
 from pnmpc_core.errors import PnmpcError
 from pnmpc_core.model import TaskLayout, initial_task_pose, mass_matrix
@@ -248,6 +248,7 @@ class PlantLogic(SampleLogic):
         self.stalled = False  # lockstep: a sample has waited stall_report_s for its command
         self._sample_since = 0.0
         self._sample_cache: tuple[int, list[tuple[Publisher, Any]]] | None = None
+        self._measured: tuple[int, Measurement] | None = None  # the sensors as the sample sent them
         self._sent_at = -1.0
         self.done = False
         self._ahead = False  # realtime: the next sample is integrated, waiting for its tick
@@ -303,6 +304,7 @@ class PlantLogic(SampleLogic):
         """The sensors of the current sample, as (publisher, message); the state topics first."""
         ns = self.ns
         meas = self.plant.measure()
+        self._measured = (ns, meas)
         q, v = meas.q(), meas.v()
         if self.tracker is not None and (self.tracker.meter.samples == 0 or ns * 1e-9 > self.tracker.meter.t_last):
             self.tracker.add(ns * 1e-9, meas.ee_position)
@@ -539,7 +541,8 @@ class PlantLogic(SampleLogic):
             return
         if self.done:
             return
-        meas = self.plant.measure()
+        # The servo reads the sensors the sample went out with: one reading per tick.
+        meas = self._measured[1] if self._measured and self._measured[0] == self.ns else self.plant.measure()
         self.tau = self.servo.tick(self.ns, meas.q(), meas.v())
         # Signed: the process model takes the servo's commands only (an intruder's would skew its bias).
         self.p_servo_cmd.publish(self.authority.command_cdr(self.layout, self.ns, self.tau, topo.SERVO_COMMAND.name))

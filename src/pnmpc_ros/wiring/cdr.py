@@ -73,7 +73,10 @@ class Writer:
         self.string(frame_id)
 
     def string(self, s: str) -> None:
+        """A string; cut at its first NUL, as rclpy's conversion to a C string cuts it."""
         b = s.encode()
+        if b"\0" in b:
+            b = b[: b.index(b"\0")]
         self._align(4)
         self.parts.append(_U32.pack(len(b) + 1))
         self.parts.append(b + b"\0")
@@ -101,8 +104,49 @@ class Writer:
         self.u32(a.size)
         self.f64_fixed(a.tobytes())
 
+    def f64_slot(self, n: int, *, counted: bool = True) -> int:
+        """n zero float64 (a sequence's count first, if ``counted``); the offset of their data in
+        the message (the encapsulation header included), for a :class:`FixedLayout`."""
+        if counted:
+            self.u32(n)
+        if n:
+            self._align(8)
+        at = len(_HEADER) + self.pos
+        self.raw(bytes(8 * n))
+        return at
+
     def bytes(self) -> bytes:
         return b"".join(self.parts)
+
+
+class FixedLayout:
+    """A message whose every byte but a few regions is known: its frames, names and sizes fixed,
+    its stamp and values free. ``matches`` tells whether a message is of this shape; then its
+    values can be read at their offsets without decoding the rest."""
+
+    def __init__(self, template: bytes, free: list[tuple[int, int]]) -> None:
+        self.template = template
+        self.size = len(template)
+        cuts = [0] + [x for a, b in sorted(free) for x in (a, b)] + [self.size]
+        self._fixed = [(a, b) for a, b in zip(cuts[::2], cuts[1::2], strict=True) if b > a]
+
+    def matches(self, raw: bytes) -> bool:
+        if len(raw) != self.size:
+            return False
+        mv, t = memoryview(raw), memoryview(self.template)
+        return all(mv[a:b] == t[a:b] for a, b in self._fixed)
+
+
+def read_stamp(raw: bytes) -> int:
+    """The stamp (ns) a message begins with (a Header's, or a Clock's); the message's length
+    must have been checked."""
+    sec, nsec = _STAMP.unpack_from(raw, len(_HEADER))
+    return int(sec) * 1_000_000_000 + int(nsec)
+
+
+def read_f64(raw: bytes, offset: int, n: int) -> np.ndarray:
+    """n float64 at ``offset``, as a fresh (writable) array."""
+    return np.frombuffer(raw, dtype="<f8", count=n, offset=offset).astype(float)
 
 
 class StringsBlock:
@@ -123,6 +167,9 @@ class StringsBlock:
             scratch.strings(self.names)
             block = self._by_offset[key] = b"".join(scratch.parts)
         w.raw(block)
+
+
+STAMP_REGION = (len(_HEADER), len(_HEADER) + 8)
 
 
 # ---- the messages ---------------------------------------------------------------------------------

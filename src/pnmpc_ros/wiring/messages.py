@@ -200,9 +200,78 @@ def parse_odom(odom: Odometry) -> tuple[np.ndarray, np.ndarray]:
     v = np.array([lin.x, lin.y, lin.z, ang.x, ang.y, ang.z])
     if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
         raise MessageError("odometry: not finite")
-    if abs(float(np.linalg.norm(q[3:7])) - 1.0) > QUATERNION_NORM_TOL:
-        raise MessageError(f"odometry: orientation is not a unit quaternion (norm {np.linalg.norm(q[3:7]):.6g})")
+    norm = math.hypot(*q[3:7].tolist())  # no overflow warning for huge values
+    if not abs(norm - 1.0) <= QUATERNION_NORM_TOL:
+        raise MessageError(f"odometry: orientation is not a unit quaternion (norm {norm:.6g})")
     return q, v
+
+
+@functools.lru_cache(maxsize=8)
+def _joint_state_layout(joint_names: tuple[str, ...]) -> tuple[cdr.FixedLayout, int, int]:
+    """The plant's /joint_states as :func:`joint_state_cdr` writes it: (layout, position offset,
+    velocity offset)."""
+    w = cdr.Writer()
+    w.header(0, BASE_FRAME)
+    names_block(joint_names).write(w)
+    n = len(joint_names)
+    offsets = [w.f64_slot(n) for _ in range(3)]
+    free = [cdr.STAMP_REGION] + [(o, o + 8 * n) for o in offsets]
+    return cdr.FixedLayout(w.bytes(), free), offsets[0], offsets[1]
+
+
+def decode_joint_state(layout: TaskLayout, raw: bytes) -> tuple[int, tuple[np.ndarray, np.ndarray]]:
+    """(stamp, :func:`parse_joint_state`) of a serialised JointState. The plant's own messages are
+    read in place (their frame, names and sizes are known); any other goes through rclpy and
+    the parser, which give the same values or the same MessageError."""
+    names = tuple(layout.joint_names)
+    fixed, at_q, at_v = _joint_state_layout(names)
+    if fixed.matches(raw):
+        n = len(names)
+        q, v = cdr.read_f64(raw, at_q, n), cdr.read_f64(raw, at_v, n)
+        if np.isfinite(q).all() and np.isfinite(v).all():
+            return cdr.read_stamp(raw), (q, v)
+    msg = deserialize(raw, JointState)
+    return from_stamp(msg.header.stamp), parse_joint_state(layout, msg)
+
+
+@functools.lru_cache(maxsize=1)
+def _odom_layout() -> tuple[cdr.FixedLayout, int, int]:
+    """/base/odom as :func:`odom_cdr` writes it (any covariances): (layout, pose offset, twist offset)."""
+    w = cdr.Writer()
+    w.header(0, WORLD_FRAME)
+    w.string(BASE_FRAME)
+    at_pose = w.f64_slot(7, counted=False)
+    w.f64_slot(36, counted=False)  # the covariances: free, and contiguous with the values
+    at_twist = w.f64_slot(6, counted=False)
+    at_end = w.f64_slot(36, counted=False) + 36 * 8
+    free = [cdr.STAMP_REGION, (at_pose, at_end)]
+    return cdr.FixedLayout(w.bytes(), free), at_pose, at_twist
+
+
+def decode_odom(raw: bytes) -> tuple[int, tuple[np.ndarray, np.ndarray]]:
+    """(stamp, :func:`parse_odom`) of a serialised Odometry, read in place when its frames are the
+    plant's (else through rclpy and the parser: the same values or the same MessageError)."""
+    fixed, at_pose, at_twist = _odom_layout()
+    if fixed.matches(raw):
+        q, v = cdr.read_f64(raw, at_pose, 7), cdr.read_f64(raw, at_twist, 6)
+        if (
+            np.isfinite(q).all()
+            and np.isfinite(v).all()
+            and abs(math.hypot(*q[3:7].tolist()) - 1.0) <= QUATERNION_NORM_TOL  # as parse_odom
+        ):
+            return cdr.read_stamp(raw), (q, v)
+    msg = deserialize(raw, Odometry)
+    return from_stamp(msg.header.stamp), parse_odom(msg)
+
+
+def deserialize(raw: bytes, cls: Any) -> Any:
+    """rclpy's decoding of ``raw`` as ``cls``; MessageError when the bytes are not one."""
+    from rclpy.serialization import deserialize_message
+
+    try:
+        return deserialize_message(raw, cls)
+    except Exception as exc:  # rclpy raises RMWError (a RuntimeError) and others on bad bytes
+        raise MessageError(f"not a {cls.__name__}: {' '.join(str(exc).split(',')[0].split())}") from None
 
 
 def state_from_msgs(layout: TaskLayout, js: JointState, odom: Odometry) -> tuple[np.ndarray, np.ndarray]:
