@@ -266,7 +266,12 @@ def test_odometry_read_in_place_gives_what_rclpy_and_the_parser_give(
 def test_bytes_that_are_no_state_message_are_refused_as_malformed(junk: bytes, keep: int) -> None:
     good = m.joint_state_cdr(LAYOUT, 10**9, np.zeros(N_J), np.zeros(N_J), np.zeros(N_J))
     for raw in (junk, good[:keep] + junk[: max(0, len(good) - keep)], good[:keep]):
-        for decode in (lambda r: m.decode_joint_state(LAYOUT, r), m.decode_odom):
+        for decode in (
+            lambda r: m.decode_joint_state(LAYOUT, r),
+            m.decode_odom,
+            lambda r: m.decode_task_vector(LAYOUT, r),
+            lambda r: m.parse_command(LAYOUT, r),
+        ):
             with contextlib.suppress(m.MessageError):
                 decode(raw)
 
@@ -298,3 +303,56 @@ def test_a_node_takes_the_state_serialised_or_decoded_alike(model: RobotModel) -
     assert logic.rejections.total == 0
     js_h(m.joint_state_cdr(LAYOUT, ns, q[7:] + 1e-3, v[6:], np.zeros(N_J)))
     assert logic.rejections.total == 1  # a different state for the same stamp is refused
+
+
+def _verdict(f: Any, *args: Any) -> Any:
+    try:
+        return "ok", np.asarray(f(*args)).tolist()
+    except m.MessageError as exc:
+        return "MessageError", str(exc)
+
+
+@pytest.mark.parametrize("keyed", [False, True])
+@settings(max_examples=80, deadline=None)
+@given(
+    ns=stamps,
+    effort=st.lists(anything, min_size=N_J + 6, max_size=N_J + 6),
+    shuffle=st.booleans(),
+    how=st.sampled_from(["ours", "rclpy", "tampered", "other frame"]),
+)
+def test_commands_read_in_place_give_what_rclpy_the_parser_and_the_signature_check_give(
+    keyed: bool, ns: int, effort: list[float], shuffle: bool, how: str
+) -> None:
+    authority = CommandAuthority(bytes.fromhex(new_key()) if keyed else None)
+    tau = np.array(effort)
+    msg = authority.sign(m.command_msg(LAYOUT, ns, tau))
+    if shuffle:
+        msg.name, msg.effort = msg.name[::-1], msg.effort[::-1]
+        msg = authority.sign(msg)
+    ours = how in ("ours", "tampered") and not shuffle
+    raw = authority.command_cdr(LAYOUT, ns, tau) if ours else serialize_message(msg)
+    if how == "tampered" and ours:  # the last effort's last byte: the signature no longer holds
+        raw = raw[:-1] + bytes([raw[-1] ^ 1])
+    if how == "other frame":
+        msg.header.frame_id = "base_linky" + msg.header.frame_id[9:]
+        raw = serialize_message(msg)
+    back = m.deserialize(raw, JointState)
+    assert _verdict(m.parse_command, LAYOUT, raw) == _verdict(m.parse_command, LAYOUT, back)
+    sent = m.sent_command(LAYOUT, raw)
+    assert authority.verify(sent) == authority.verify(back)
+    assert sent.ns == m.from_stamp(back.header.stamp)
+    if keyed and how in ("ours", "rclpy"):
+        assert authority.verify(sent) == ""
+    if keyed and how == "tampered" and ours:
+        assert authority.verify(sent) == "signed with another key, or altered"
+
+
+@settings(max_examples=80, deadline=None)
+@given(ns=stamps, y=st.lists(anything, min_size=2 * N_TASK, max_size=2 * N_TASK), ours=st.booleans())
+def test_task_vectors_read_in_place_give_what_rclpy_and_the_parser_give(ns: int, y: list[float], ours: bool) -> None:
+    a = np.array(y)
+    msg = m.task_vector_msg(LAYOUT, ns, a[:N_TASK], a[N_TASK:])
+    raw = m.task_vector_cdr(LAYOUT, ns, a[:N_TASK], a[N_TASK:]) if ours else serialize_message(msg)
+    back = m.deserialize(raw, JointState)
+    assert _verdict(lambda r: m.decode_task_vector(LAYOUT, r)[1], raw) == _verdict(m.parse_task_vector, LAYOUT, back)
+    assert m.decode_task_vector(LAYOUT, m.task_vector_cdr(LAYOUT, ns, None, None)) == (ns, None)

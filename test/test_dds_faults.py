@@ -4,7 +4,8 @@ subscribe to, published by another process while the suite runs, in lockstep and
 The messages are malformed (NaN, Inf, wrong sizes, names, frames, spacing, non-unit quaternions,
 empty or ragged windows) or stamped where no sample can be (negative, or 10^6 s ahead), so that
 each is bad whenever it arrives; the aimed ones (stale, duplicate, just too far ahead) are in
-test_node_faults.py, where the loop can be stopped between samples.
+test_node_faults.py, where the loop can be stopped between samples. The topics the nodes take
+serialised also get byte strings that are no message of their type (cut short, or random).
 """
 
 from __future__ import annotations
@@ -37,6 +38,9 @@ PNMPC = shutil.which("pnmpc") or str(Path(sys.executable).with_name("pnmpc"))
 PER_TOPIC = 10_000
 TOPICS = (topo.COMMAND, topo.JOINT_STATES, topo.BASE_ODOM, topo.MODEL_OUTPUT, topo.REFERENCE_TOPIC, topo.CLOCK_TOPIC)
 FAR = 10**15  # ns: 10^6 s, past any run
+#: The topics the nodes subscribe to serialised, and how many undecodable byte strings each gets.
+RAW_TOPICS = (topo.COMMAND, topo.JOINT_STATES, topo.BASE_ODOM, topo.MODEL_OUTPUT)
+JUNK_PER_TOPIC = 200
 
 
 def _templates(model: RobotModel) -> dict[str, Any]:
@@ -125,6 +129,18 @@ def fuzz_file(tmp_path_factory: pytest.TempPathFactory, model: RobotModel) -> Pa
     draw()
     for topic in TOPICS:
         assert count[topic.name] >= PER_TOPIC
+    # Bytes that are no message of the type, on the topics the nodes take serialised (and
+    # decode themselves, pnmpc_ros.wiring.messages): cut short, or random.
+    junk_rng = np.random.default_rng(1)
+    for topic in RAW_TOPICS:
+        good = serialize_message(templates[topic.name])
+        for k in range(JUNK_PER_TOPIC):
+            cut = (
+                good[: int(junk_rng.integers(0, len(good) - 8))]
+                if k % 2
+                else junk_rng.bytes(int(junk_rng.integers(0, 900)))
+            )
+            lines.append(json.dumps({"topic": topic.name, "type": topic.type, "cdr": cut.hex()}))
     path = tmp_path_factory.mktemp("fuzz") / "messages.jsonl"
     rng = np.random.default_rng(0)  # interleave the topics
     order = rng.permutation(len(lines))

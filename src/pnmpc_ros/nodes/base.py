@@ -127,6 +127,17 @@ class StampedStore:
         return max((k for k in self._d if k <= ns), default=None)
 
 
+def takes_cdr(handler: Callable[[Any], None]) -> Callable[[Any], None]:
+    """``handler``, marked as taking its message serialised too: :meth:`SuiteNode.wire` then
+    subscribes it to the bytes (rclpy's decoding costs more than the rest of a delivery)."""
+
+    def take(msg: Any) -> None:
+        handler(msg)
+
+    take.takes_cdr = True  # type: ignore[attr-defined]
+    return take
+
+
 def _same_values(a: Any, b: Any) -> bool:
     """Whether two parsed messages say the same: equal arrays (NaN-free) in equal tuples."""
     if a is None or b is None:
@@ -268,9 +279,7 @@ class SampleLogic:
                 self.step()
 
         handler = self.guarded(topic, take)
-        if decode is not None:
-            handler.takes_cdr = True  # type: ignore[attr-defined]
-        return handler
+        return takes_cdr(handler) if decode is not None else handler
 
     def step(self) -> None:
         """Act on whatever sample is complete; does nothing when none is."""

@@ -31,11 +31,23 @@ from pnmpc_core.reference import Reference, make_reference
 from pnmpc_core.safety import safe_damping_torque
 from pnmpc_core.servo import Servo, ServoDiagnostics, ServoSettings
 
+from ..wiring import cdr
 from ..wiring import messages as m
 from ..wiring import topology as topo
 from ..wiring.authority import Unauthorised
 from ..wiring.graph import subscribed_by
-from .base import HISTORY, RESEND_S, TICK_S, Logger, Publisher, PublisherFactory, Rejections, SampleLogic, SuiteNode
+from .base import (
+    HISTORY,
+    RESEND_S,
+    TICK_S,
+    Logger,
+    Publisher,
+    PublisherFactory,
+    Rejections,
+    SampleLogic,
+    SuiteNode,
+    takes_cdr,
+)
 from .parameters import names
 
 
@@ -274,7 +286,7 @@ class PlantLogic(SampleLogic):
     def handlers(self) -> list[tuple[topo.Topic, Callable[[Any], None]]]:
         if self.servo is not None:
             return [(topo.PLAN, self.guarded(topo.PLAN, self.on_plan))]
-        return [(topo.COMMAND, self.on_command)]
+        return [(topo.COMMAND, takes_cdr(self.on_command))]
 
     def on_plan(self, msg: Any) -> None:
         """Split mode: a plan is checked whole on arrival and taken if it is the newest."""
@@ -287,12 +299,16 @@ class PlantLogic(SampleLogic):
         if reason:
             self.rejections.refuse(topo.PLAN.name, reason, f"a plan for {plan.t:.4f} s at {self.ns * 1e-9:.4f} s")
 
-    def on_command(self, msg: JointState) -> None:
-        """Every arrival is kept to be validated and counted; then the loop moves if it can.
-        Nothing a message holds, and no error of the plant's, ends the node."""
+    def on_command(self, msg: JointState | bytes) -> None:
+        """Every arrival (a command, or its bytes) is kept to be validated and counted; then the
+        loop moves if it can. Nothing a message holds, and no error of the plant's, ends the node."""
         try:
             self._pending.append(msg)
-            self._arrivals.append((m.from_stamp(msg.header.stamp), self.now()))
+            if isinstance(msg, bytes):
+                if len(msg) >= 12:  # too short to hold a stamp: refused when taken
+                    self._arrivals.append((cdr.read_stamp(msg), self.now()))
+            else:
+                self._arrivals.append((m.from_stamp(msg.header.stamp), self.now()))
             if self.mode == "lockstep":
                 self.step()
             else:
@@ -350,20 +366,27 @@ class PlantLogic(SampleLogic):
         """Validate every pending command; the stamp of the last valid one, or None."""
         while self._arrivals:  # latency: from a sample's publication to its command's arrival
             ns, at = self._arrivals.popleft()
-            sent = self._sent_wall.pop(ns, None)
-            if sent is not None:
-                self.latencies_ms.append(1e3 * (at - sent))
+            sent_at = self._sent_wall.pop(ns, None)
+            if sent_at is not None:
+                self.latencies_ms.append(1e3 * (at - sent_at))
         stamp = None
         while self._pending:
             msg = self._pending.popleft()
             self.counts["received"] += 1
-            ns = m.from_stamp(msg.header.stamp)
-            refused = self.unauthorised(msg)
+            try:
+                cmd = m.sent_command(self.layout, msg)
+            except m.MessageError as exc:  # bytes that are no JointState: malformed, as below
+                self._refuse("malformed", str(exc))
+                if self.settings.on_bad_command == "safe":
+                    self.tau = np.zeros_like(self.tau)
+                continue
+            ns = cmd.ns
+            refused = self.unauthorised(cmd)
             if refused is not None:
                 self._refuse(*refused)
                 continue
             try:
-                tau = m.parse_command(self.layout, msg)
+                tau = m.parse_sent_command(self.layout, cmd)
             except m.MessageError as exc:
                 self._refuse("malformed", str(exc))
                 if self.settings.on_bad_command == "safe":

@@ -141,7 +141,13 @@ class ControllerLogic(StateLogic):
 
     def handlers(self) -> list[tuple[topo.Topic, Callable[[Any], None]]]:
         lay = self.layout
-        ym = (topo.MODEL_OUTPUT, self.stored(topo.MODEL_OUTPUT, self.ym_store, partial(m.parse_task_vector, lay)))
+        take_ym = self.stored(
+            topo.MODEL_OUTPUT,
+            self.ym_store,
+            partial(m.parse_task_vector, lay),
+            decode=partial(m.decode_task_vector, lay),
+        )
+        ym = (topo.MODEL_OUTPUT, take_ym)
         if self.servo:  # split mode: mu_r from controller_config, as the servo takes it (no window to wait for)
             return [*super().handlers(), ym]
         return [

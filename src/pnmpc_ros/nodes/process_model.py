@@ -35,24 +35,28 @@ class ProcessModelLogic(StateLogic):
         self.p_out = pub(topo.MODEL_OUTPUT)
         self.p_bias = pub(topo.BIAS)
         self.process = ProcessModel(model, Ts)
-        self.y_m: OrderedDict[int, tuple[np.ndarray, JointState]] = OrderedDict()  # by the stamp predicted
+        self.y_m: OrderedDict[int, tuple[np.ndarray, bytes]] = OrderedDict()  # by the stamp predicted
         self.predicted_ns = -1  # the newest sample whose successor has been predicted
         self.tau = np.zeros(self.layout.n_v)  # the last valid command
 
     def handlers(self) -> list[tuple[topo.Topic, Callable[[Any], None]]]:
-        if self.servo:  # split mode: what the servo applied, published by the plant itself
-            take = self.stored(topo.SERVO_COMMAND, self.cmd, partial(self._parse_command, topic=topo.SERVO_COMMAND))
-            return [*super().handlers(), (topo.SERVO_COMMAND, take)]
-        take = self.stored(topo.COMMAND, self.cmd, self._parse_command)
-        return [*super().handlers(), (topo.COMMAND, take)]
+        # split mode: what the servo applied, published by the plant itself
+        topic = topo.SERVO_COMMAND if self.servo else topo.COMMAND
+        parse = partial(self._parse_command, topic=topic)
+        take = self.stored(topic, self.cmd, parse, decode=partial(self._decode_command, topic=topic))
+        return [*super().handlers(), (topic, take)]
 
-    def _parse_command(self, msg: JointState, topic: topo.Topic = topo.COMMAND) -> np.ndarray:
-        """tau from a command its rightful publisher signed (the controller's; split mode: the
-        servo's, in the plant); Unauthorised for any other."""
-        refused = self.unauthorised(msg, topic)
+    def _parse_command(self, msg: JointState | bytes, topic: topo.Topic = topo.COMMAND) -> np.ndarray:
+        """tau from a command (or its bytes) its rightful publisher signed (the controller's;
+        split mode: the servo's, in the plant); Unauthorised for any other."""
+        return self._decode_command(msg, topic)[1]
+
+    def _decode_command(self, msg: JointState | bytes, topic: topo.Topic = topo.COMMAND) -> tuple[int, np.ndarray]:
+        sent = m.sent_command(self.layout, msg)
+        refused = self.unauthorised(sent, topic)
         if refused is not None:
             raise Unauthorised(*refused)
-        return m.parse_command(self.layout, msg)
+        return sent.ns, m.parse_sent_command(self.layout, sent)
 
     def step(self) -> None:
         self._predict()

@@ -42,7 +42,7 @@ from .cdr import TrajectoryPoint
 from .messages import MessageError, duration_ns
 
 #: What is signed: commands (/pnmpc/command, /servo/command) and split mode's plans (/pnmpc/plan).
-Signed: TypeAlias = JointState | JointTrajectory
+Signed: TypeAlias = JointState | JointTrajectory | m.SentCommand
 S = TypeVar("S", JointState, JointTrajectory)
 
 #: The node name the graph gives an endpoint whose node it has not discovered yet.
@@ -128,6 +128,8 @@ class CommandAuthority:
         return mac.hexdigest()[:TAG_HEX]
 
     def _code(self, msg: Signed, topic: str) -> str:
+        if isinstance(msg, m.SentCommand):
+            return self.command_code(topic, msg.stamp, msg.names, msg.effort)
         stamp = (msg.header.stamp.sec, msg.header.stamp.nanosec)
         if isinstance(msg, JointTrajectory):
             points = [
@@ -169,7 +171,8 @@ class CommandAuthority:
         """Why ``msg`` on ``topic`` is not its rightful publisher's ('' when it is, or when open)."""
         if self._key is None:
             return ""
-        _, sep, code = msg.header.frame_id.partition(TAG_SEP)
+        frame = msg.frame_id if isinstance(msg, m.SentCommand) else msg.header.frame_id
+        _, sep, code = frame.partition(TAG_SEP)
         if not sep:
             return "not signed"
         if len(code) != TAG_HEX or not hmac.compare_digest(code, self._code(msg, topic)):

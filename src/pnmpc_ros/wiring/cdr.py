@@ -20,7 +20,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-_HEADER = b"\x00\x01\x00\x00"  # CDR_LE, no options
+HEADER = b"\x00\x01\x00\x00"  # CDR_LE, no options
 _ZEROS = bytes(8)
 _U32 = struct.Struct("<I")
 _STAMP = struct.Struct("<iI")
@@ -38,7 +38,7 @@ class Writer:
     __slots__ = ("parts", "pos")
 
     def __init__(self) -> None:
-        self.parts: list[bytes] = [_HEADER]
+        self.parts: list[bytes] = [HEADER]
         self.pos = 0  # offset from the end of the encapsulation header: what alignment counts from
 
     def _align(self, size: int) -> None:
@@ -111,7 +111,7 @@ class Writer:
             self.u32(n)
         if n:
             self._align(8)
-        at = len(_HEADER) + self.pos
+        at = len(HEADER) + self.pos
         self.raw(bytes(8 * n))
         return at
 
@@ -137,11 +137,17 @@ class FixedLayout:
         return all(mv[a:b] == t[a:b] for a, b in self._fixed)
 
 
+def read_stamp_fields(raw: bytes) -> tuple[int, int]:
+    """(sec, nanosec) of the stamp a message begins with (a Header's, or a Clock's); the
+    message's length must have been checked."""
+    sec, nsec = _STAMP.unpack_from(raw, len(HEADER))
+    return int(sec), int(nsec)
+
+
 def read_stamp(raw: bytes) -> int:
-    """The stamp (ns) a message begins with (a Header's, or a Clock's); the message's length
-    must have been checked."""
-    sec, nsec = _STAMP.unpack_from(raw, len(_HEADER))
-    return int(sec) * 1_000_000_000 + int(nsec)
+    """:func:`read_stamp_fields` in ns."""
+    sec, nsec = read_stamp_fields(raw)
+    return sec * 1_000_000_000 + nsec
 
 
 def read_f64(raw: bytes, offset: int, n: int) -> np.ndarray:
@@ -169,7 +175,7 @@ class StringsBlock:
         w.raw(block)
 
 
-STAMP_REGION = (len(_HEADER), len(_HEADER) + 8)
+STAMP_REGION = (len(HEADER), len(HEADER) + 8)
 
 
 # ---- the messages ---------------------------------------------------------------------------------

@@ -12,6 +12,7 @@ import functools
 import math
 from array import array
 from collections.abc import Sequence
+from dataclasses import dataclass
 from itertools import pairwise
 from typing import Any
 
@@ -101,16 +102,77 @@ def command_cdr(layout: TaskLayout, ns: int, tau: np.ndarray, frame_id: str = BA
     return cdr.joint_state(ns, frame_id, command_names_block(layout), None, None, tau)
 
 
-def parse_command(layout: TaskLayout, msg: JointState) -> np.ndarray:
-    """tau in Pinocchio's order from a command, whatever the order of its names."""
+@dataclass(frozen=True)
+class SentCommand:
+    """A command's fields as they were sent (names and efforts in the sender's order), whether
+    read from its bytes or from a message: what its signature covers and its parser reads."""
+
+    stamp: tuple[int, int]  # (sec, nanosec)
+    frame_id: str
+    names: Sequence[str]
+    effort: np.ndarray
+
+    @property
+    def ns(self) -> int:
+        return self.stamp[0] * 1_000_000_000 + self.stamp[1]
+
+
+@functools.lru_cache(maxsize=8)
+def _command_layout(names: tuple[str, ...], frame_len: int) -> tuple[cdr.FixedLayout, int, int]:
+    """A command as :func:`command_cdr` writes it with a frame of ``frame_len`` characters (signed
+    or not): (layout, frame offset, effort offset). The frame's characters are free; the parser
+    and the signature check judge them."""
+    w = cdr.Writer()
+    w.stamp(0)
+    w.u32(frame_len + 1)
+    at_frame = len(cdr.HEADER) + w.pos
+    w.raw(b"?" * frame_len + b"\0")
+    names_block(names).write(w)
+    w.u32(0)
+    w.u32(0)
+    at_effort = w.f64_slot(len(names))
+    free = [cdr.STAMP_REGION, (at_frame, at_frame + frame_len), (at_effort, at_effort + 8 * len(names))]
+    return cdr.FixedLayout(w.bytes(), free), at_frame, at_effort
+
+
+#: The frames a command may carry here: the controller's, unsigned and signed.
+_COMMAND_FRAME_LENGTHS = (len(BASE_FRAME), len(BASE_FRAME) + len("#mac=") + 32)
+
+
+def sent_command(layout: TaskLayout, msg: JointState | bytes) -> SentCommand:
+    """The fields of a command, from the message or its bytes (MessageError for bytes that are no
+    JointState). The controller's own commands are read in place."""
+    if not isinstance(msg, bytes):
+        st = msg.header.stamp
+        return SentCommand((int(st.sec), int(st.nanosec)), msg.header.frame_id, msg.name, np.asarray(msg.effort))
+    names = tuple(command_names(layout))
+    for frame_len in _COMMAND_FRAME_LENGTHS:
+        fixed, at_frame, at_effort = _command_layout(names, frame_len)
+        if fixed.matches(msg):
+            try:
+                frame = msg[at_frame : at_frame + frame_len].decode()
+            except UnicodeDecodeError:
+                break
+            if "\0" in frame:
+                break
+            sec, nsec = cdr.read_stamp_fields(msg)
+            return SentCommand((sec, nsec), frame, names, cdr.read_f64(msg, at_effort, len(names)))
+    decoded = deserialize(msg, JointState)
+    return sent_command(layout, decoded)
+
+
+def parse_sent_command(layout: TaskLayout, c: SentCommand) -> np.ndarray:
+    """tau in Pinocchio's order, whatever the order of the names."""
     expected = command_names(layout)
-    if len(msg.name) != len(msg.effort):
-        raise MessageError(f"{len(msg.name)} names but {len(msg.effort)} efforts")
-    if len(msg.name) != len(expected):
-        raise MessageError(f"{len(msg.name)} actuators, expected {len(expected)}")
+    if len(c.names) != len(c.effort):
+        raise MessageError(f"{len(c.names)} names but {len(c.effort)} efforts")
+    if len(c.names) != len(expected):
+        raise MessageError(f"{len(c.names)} actuators, expected {len(expected)}")
+    if isinstance(c.names, tuple) and c.names == tuple(expected) and np.isfinite(c.effort).all():
+        return np.array(c.effort, dtype=float)  # in order and finite: what the loop below gives
     index = {n: i for i, n in enumerate(expected)}
     tau = np.full(len(expected), np.nan)
-    for name, value in zip(msg.name, msg.effort, strict=True):
+    for name, value in zip(c.names, c.effort, strict=True):
         if name not in index:
             raise MessageError(f"unknown actuator {name!r}")
         if not math.isfinite(value):
@@ -119,6 +181,11 @@ def parse_command(layout: TaskLayout, msg: JointState) -> np.ndarray:
     if np.isnan(tau).any():
         raise MessageError("an actuator is named twice")
     return tau
+
+
+def parse_command(layout: TaskLayout, msg: JointState | bytes) -> np.ndarray:
+    """tau in Pinocchio's order from a command (or its bytes), whatever the order of its names."""
+    return parse_sent_command(layout, sent_command(layout, msg))
 
 
 # ---- measured state ------------------------------------------------------------------------------
@@ -348,6 +415,36 @@ def parse_task_vector(layout: TaskLayout, msg: JointState) -> np.ndarray | None:
     if y.shape != (2 * layout.n_task,) or not np.all(np.isfinite(y)):
         raise MessageError("task vector has the wrong size or is not finite")
     return y
+
+
+@functools.lru_cache(maxsize=8)
+def _task_vector_layout(names: tuple[str, ...]) -> tuple[cdr.FixedLayout, int]:
+    """A task vector as :func:`task_vector_cdr` writes it: (layout, position offset); the
+    velocity follows the position's count."""
+    w = cdr.Writer()
+    w.header(0, WORLD_FRAME)
+    names_block(names).write(w)
+    n = len(names)
+    at_pos = w.f64_slot(n)
+    at_vel = w.f64_slot(n)
+    w.u32(0)
+    free = [cdr.STAMP_REGION, (at_pos, at_pos + 8 * n), (at_vel, at_vel + 8 * n)]
+    assert at_vel == at_pos + 8 * n + 8, "a float64 count leaves the next values aligned"
+    return cdr.FixedLayout(w.bytes(), free), at_pos
+
+
+def decode_task_vector(layout: TaskLayout, raw: bytes) -> tuple[int, np.ndarray | None]:
+    """(stamp, :func:`parse_task_vector`) of a serialised task vector, read in place when it is
+    as the process model writes it (else through rclpy and the parser)."""
+    names = tuple(task_names(layout))
+    fixed, at_pos = _task_vector_layout(names)
+    if fixed.matches(raw):
+        n = len(names)
+        y = np.concatenate([cdr.read_f64(raw, at_pos, n), cdr.read_f64(raw, at_pos + 8 * n + 8, n)])
+        if np.isfinite(y).all():
+            return cdr.read_stamp(raw), y
+    msg = deserialize(raw, JointState)
+    return from_stamp(msg.header.stamp), parse_task_vector(layout, msg)
 
 
 def matrix_msg(A: np.ndarray, row_label: str, col_label: str) -> Float64MultiArray:
