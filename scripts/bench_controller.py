@@ -6,7 +6,9 @@ Usage: python scripts/bench_controller.py [--horizons 5 10 20 40] [--duration 1.
 1. Records the states of a real closed-loop run of the paper's scenario (the MuJoCo plant, the
    default PNMPC), from the 0.2 m offset: the transient, where the limits bind, and tracking.
 2. For each horizon, replays those states through a fresh controller, pinned to one core and
-   one BLAS thread, and reports median and p99 of the whole step and of the QP solve.
+   one BLAS thread, and reports median and p99 of the whole step and of the QP solve; first
+   the steps alone, three passes, as a loop runs them, then each step followed by the checks
+   below (which leave the next step colder caches).
 3. Accuracy: every sampled QP is solved again by OSQP (the project's tuned settings) and by
    Clarabel (interior point, tight tolerances); the applied u_0 = F_s + du_0 of each is
    compared with DAQP's (exact, active set).
@@ -128,8 +130,25 @@ def main() -> int:
     )
     print("|---|---|---|---|---|---|---|---|---|---|")
     cpu_lines: list[str] = []
+    alone_lines: list[str] = []
     for Np in args.horizons:
         s = dataclasses.replace(base, horizon=Np, blocking=even_blocking(Np))
+        # The steps alone first, as a control loop runs them: nothing else between two steps
+        # (below, every step is followed by OSQP, Clarabel and CasADi on its QP, which evict the
+        # caches the next step finds warm in a loop). Three passes over the states.
+        lone = PnmpcController(model, s, make_reference(s.reference, model.layout, mu0))
+        lone_wall, lone_cpu = [], []
+        for _ in range(3):
+            for k, (t, q, v, d) in enumerate(states):
+                w0, c0 = time.perf_counter(), time.thread_time()
+                lone.step(float(t), q, v, d if k else None)
+                lone_cpu.append(time.thread_time() - c0)
+                lone_wall.append(time.perf_counter() - w0)
+        (wm, wp), (cm_, cp_) = percentiles(lone_wall), percentiles(lone_cpu)
+        alone_lines.append(
+            f"Np = {Np}, the steps alone (3 x {len(states)}): median {wm:.3f} ms, p99 {wp:.3f} ms "
+            f"(CPU {cm_:.3f} / {cp_:.3f} ms)"
+        )
         ctl = PnmpcController(model, s, make_reference(s.reference, model.layout, mu0))
         osqp_s = SolverSettings(
             backend="osqp",
@@ -189,9 +208,11 @@ def main() -> int:
                 f"median {cm:.2f} ms, p99 {cp:.2f} ms, "
                 f"u_0 rel. err. max {max(casadi_err):.1e}; PNMPC step median is {cm / sm:.0f}x faster\n"
             )
+            alone_lines[-1] += f"; {cm / wm:.0f}x faster than CasADi + IPOPT's median"
     # CPU time of the step's thread: on a shared machine, the wall figures above also hold the
     # time other processes had the core.
     print("\n".join(cpu_lines))
+    print("\n".join(alone_lines))
     print("load average at the end (1, 5, 15 min): {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
     return 0
 
