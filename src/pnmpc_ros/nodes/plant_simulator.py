@@ -305,7 +305,7 @@ class PlantLogic(SampleLogic):
         try:
             self._pending.append(msg)
             if isinstance(msg, bytes):
-                if len(msg) >= 12:  # too short to hold a stamp: refused when taken
+                if len(msg) >= cdr.STAMP_REGION[1]:  # too short to hold a stamp: refused when taken
                     self._arrivals.append((cdr.read_stamp(msg), self.now()))
             else:
                 self._arrivals.append((m.from_stamp(msg.header.stamp), self.now()))

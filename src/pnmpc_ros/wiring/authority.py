@@ -38,8 +38,8 @@ from pnmpc_core.plan import Plan
 from ..errors import SuiteError
 from . import messages as m
 from . import topology as topo
-from .cdr import TrajectoryPoint
-from .messages import MessageError, duration_ns
+from .cdr import TrajectoryPoint, stamp_fields
+from .messages import TAG_HEX, TAG_SEP, MessageError, duration_ns
 
 #: What is signed: commands (/pnmpc/command, /servo/command) and split mode's plans (/pnmpc/plan).
 Signed: TypeAlias = JointState | JointTrajectory | m.SentCommand
@@ -52,10 +52,6 @@ UNKNOWN_NODE = "_NODE_NAME_UNKNOWN_"
 KEY_VAR = "PNMPC_COMMAND_KEY"
 #: A key shorter than this is refused: it could be guessed.
 MIN_KEY_BYTES = 16
-#: Between the frame and the code in a signed command's ``header.frame_id``.
-TAG_SEP = "#mac="
-#: The code's length in hex digits (HMAC-SHA256 truncated to 128 bits, as RFC 4868 allows).
-TAG_HEX = 32
 
 
 class Unauthorised(MessageError):
@@ -121,7 +117,7 @@ class CommandAuthority:
         per point, its time and every value."""
         mac = self._mac(topic, stamp, names)
         for t_ns, *arrays in points:
-            mac.update(struct.pack("<iI", t_ns // 1_000_000_000, t_ns % 1_000_000_000))
+            mac.update(struct.pack("<iI", *stamp_fields(t_ns)))
             for values in arrays:
                 a = np.zeros(0) if values is None else np.asarray(values, dtype="<f8")
                 mac.update(struct.pack("<I", a.size) + a.tobytes())
@@ -147,7 +143,7 @@ class CommandAuthority:
     def command_cdr(self, layout: TaskLayout, ns: int, tau: np.ndarray, topic: str = topo.COMMAND.name) -> bytes:
         """:func:`messages.command_msg`, signed for ``topic``, serialised."""
         names = m.command_names_block(layout).names
-        stamp = (ns // 1_000_000_000, ns % 1_000_000_000)
+        stamp = stamp_fields(ns)
         frame = self.signed_frame(topo.BASE_FRAME, lambda: self.command_code(topic, stamp, names, tau))
         return m.command_cdr(layout, ns, tau, frame)
 
@@ -155,8 +151,7 @@ class CommandAuthority:
         """:func:`messages.plan_msg`, signed for ``topic``, serialised."""
         points = m.plan_points(plan)
         names = m.task_names_block(layout).names
-        ns = m.stamp_ns(plan.t)
-        stamp = (ns // 1_000_000_000, ns % 1_000_000_000)
+        stamp = stamp_fields(m.stamp_ns(plan.t))
         frame = self.signed_frame(topo.WORLD_FRAME, lambda: self.plan_code(topic, stamp, names, points))
         return m.plan_cdr(layout, plan, points, frame)
 

@@ -27,7 +27,7 @@ _STAMP = struct.Struct("<iI")
 _ZERO_COVARIANCE = bytes(36 * 8)
 
 
-def _stamp(ns: int) -> tuple[int, int]:
+def stamp_fields(ns: int) -> tuple[int, int]:
     """(sec, nanosec) of a stamp in integer nanoseconds."""
     return ns // 1_000_000_000, ns % 1_000_000_000
 
@@ -64,7 +64,7 @@ class Writer:
     def stamp(self, ns: int) -> None:
         """builtin_interfaces/Time (int32 sec, uint32 nanosec)."""
         self._align(4)
-        self.parts.append(_STAMP.pack(*_stamp(ns)))
+        self.parts.append(_STAMP.pack(*stamp_fields(ns)))
         self.pos += 8
 
     def header(self, ns: int, frame_id: str) -> None:

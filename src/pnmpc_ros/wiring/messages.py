@@ -32,6 +32,11 @@ from ..errors import SuiteError
 from . import cdr
 from .topology import BASE_COMMAND_NAMES, BASE_FRAME, WORLD_FRAME
 
+#: Between the frame and the code in a signed command's ``header.frame_id``
+#: (:mod:`pnmpc_ros.wiring.authority` signs and checks it).
+TAG_SEP = "#mac="
+#: The code's length in hex digits (HMAC-SHA256 truncated to 128 bits, as RFC 4868 allows).
+TAG_HEX = 32
 #: A reference window longer than this is refused (the generator sends a few dozen points).
 MAX_REFERENCE_POINTS = 10_000
 #: How far from 1 the norm of a measured orientation quaternion may be.
@@ -61,10 +66,17 @@ def from_stamp(stamp: Time) -> int:
 
 
 def task_names(layout: TaskLayout) -> list[str]:
+    return list(_task_names(layout.arm_names))
+
+
+@functools.lru_cache(maxsize=8)
+def _task_names(arm_names: tuple[str, ...]) -> tuple[str, ...]:
+    """By the arms alone (a TaskLayout holds slices, which Python 3.11 cannot hash): built once,
+    not at every serialised message."""
     names = ["base_x", "base_y", "base_z", "base_euler_1", "base_euler_2", "base_euler_3"]
-    for arm in layout.arm_names:
+    for arm in arm_names:
         names += [f"{arm}_ee_{c}" for c in ("x", "y", "z", "rx", "ry", "rz")]
-    return names
+    return tuple(names)
 
 
 def command_names(layout: TaskLayout) -> list[str]:
@@ -82,7 +94,7 @@ def command_names_block(layout: TaskLayout) -> cdr.StringsBlock:
 
 
 def task_names_block(layout: TaskLayout) -> cdr.StringsBlock:
-    return names_block(tuple(task_names(layout)))
+    return names_block(_task_names(layout.arm_names))
 
 
 # ---- actuator command ---------------------------------------------------------------------------
@@ -136,7 +148,7 @@ def _command_layout(names: tuple[str, ...], frame_len: int) -> tuple[cdr.FixedLa
 
 
 #: The frames a command may carry here: the controller's, unsigned and signed.
-_COMMAND_FRAME_LENGTHS = (len(BASE_FRAME), len(BASE_FRAME) + len("#mac=") + 32)
+_COMMAND_FRAME_LENGTHS = (len(BASE_FRAME), len(BASE_FRAME) + len(TAG_SEP) + TAG_HEX)
 
 
 def sent_command(layout: TaskLayout, msg: JointState | bytes) -> SentCommand:
@@ -418,9 +430,9 @@ def parse_task_vector(layout: TaskLayout, msg: JointState) -> np.ndarray | None:
 
 
 @functools.lru_cache(maxsize=8)
-def _task_vector_layout(names: tuple[str, ...]) -> tuple[cdr.FixedLayout, int]:
-    """A task vector as :func:`task_vector_cdr` writes it: (layout, position offset); the
-    velocity follows the position's count."""
+def _task_vector_layout(names: tuple[str, ...]) -> tuple[cdr.FixedLayout, int, int]:
+    """A task vector as :func:`task_vector_cdr` writes it: (layout, position offset, velocity
+    offset)."""
     w = cdr.Writer()
     w.header(0, WORLD_FRAME)
     names_block(names).write(w)
@@ -429,18 +441,17 @@ def _task_vector_layout(names: tuple[str, ...]) -> tuple[cdr.FixedLayout, int]:
     at_vel = w.f64_slot(n)
     w.u32(0)
     free = [cdr.STAMP_REGION, (at_pos, at_pos + 8 * n), (at_vel, at_vel + 8 * n)]
-    assert at_vel == at_pos + 8 * n + 8, "a float64 count leaves the next values aligned"
-    return cdr.FixedLayout(w.bytes(), free), at_pos
+    return cdr.FixedLayout(w.bytes(), free), at_pos, at_vel
 
 
 def decode_task_vector(layout: TaskLayout, raw: bytes) -> tuple[int, np.ndarray | None]:
     """(stamp, :func:`parse_task_vector`) of a serialised task vector, read in place when it is
     as the process model writes it (else through rclpy and the parser)."""
-    names = tuple(task_names(layout))
-    fixed, at_pos = _task_vector_layout(names)
+    names = _task_names(layout.arm_names)
+    fixed, at_pos, at_vel = _task_vector_layout(names)
     if fixed.matches(raw):
         n = len(names)
-        y = np.concatenate([cdr.read_f64(raw, at_pos, n), cdr.read_f64(raw, at_pos + 8 * n + 8, n)])
+        y = np.concatenate([cdr.read_f64(raw, at_pos, n), cdr.read_f64(raw, at_vel, n)])
         if np.isfinite(y).all():
             return cdr.read_stamp(raw), y
     msg = deserialize(raw, JointState)
