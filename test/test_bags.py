@@ -253,8 +253,13 @@ def test_replaying_and_re_recording_gives_the_same_bytes(recorded_run, procs: Pr
     # many as the source holds (its metadata.yaml counts them), Ctrl-C loses nothing.
     wait_until(lambda: bag_counts(again) == in_src, timeout=60)
     assert rec.interrupt() == 0, rec.stderr
+    # The player plays in log-time order (ties in file order). The source's file order is the
+    # recorder's callback order, which on a topic with several publishers (/pnmpc/node_status)
+    # can put two messages received microseconds apart the other way round; each topic of the
+    # re-recording has one publisher, the player, so its file order is the order played.
     first = defaultdict(list)
-    for topic, ty, _l, _p, data in _mcap_messages(src):
+    played = sorted(enumerate(_mcap_messages(src)), key=lambda item: (item[1][2], item[0]))
+    for _i, (topic, ty, _l, _p, data) in played:
         first[(topic, ty)].append(data)
     second = defaultdict(list)
     for topic, ty, _l, _p, data in _mcap_messages(again):
