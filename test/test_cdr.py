@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 from nav_msgs.msg import Odometry
 from rclpy.serialization import deserialize_message, serialize_message
@@ -45,11 +45,12 @@ def _same(raw: bytes, msg: Any, type_name: str) -> None:
     """rclpy decodes ``raw`` to ``msg`` as rclpy itself sends it (a string cut at a NUL), and
     rosbags decodes it to the same fields."""
     back = deserialize_message(raw, type(msg))
-    assert back == deserialize_message(serialize_message(msg), type(msg))
+    sent = deserialize_message(serialize_message(msg), type(msg))  # what rclpy puts on the wire
+    assert back == sent
     theirs = _rosbags_decode(raw, type_name)
-    assert theirs.header.stamp.sec == msg.header.stamp.sec
-    assert theirs.header.stamp.nanosec == msg.header.stamp.nanosec
-    assert theirs.header.frame_id == msg.header.frame_id
+    assert theirs.header.stamp.sec == sent.header.stamp.sec
+    assert theirs.header.stamp.nanosec == sent.header.stamp.nanosec
+    assert theirs.header.frame_id == sent.header.frame_id
 
 
 @settings(max_examples=60, deadline=None)
@@ -81,6 +82,8 @@ def test_the_serialised_odometry_is_the_message(ns: int, pose: np.ndarray, twist
 
 @settings(max_examples=40, deadline=None)
 @given(ns=stamps, position=vectors(3), quat=vectors(4), force=vectors(3), frame=st.text(max_size=12))
+@example(ns=0, position=np.zeros(3), quat=np.zeros(4), force=np.zeros(3), frame="\0")  # once drawn in CI
+@example(ns=1, position=np.ones(3), quat=np.ones(4), force=np.ones(3), frame="map\0x")
 def test_the_serialised_pose_wrench_and_clock_are_the_messages(
     ns: int, position: np.ndarray, quat: np.ndarray, force: np.ndarray, frame: str
 ) -> None:
