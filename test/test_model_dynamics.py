@@ -195,3 +195,34 @@ def test_gimbal_lock_is_an_error_not_a_nan() -> None:
 
     with pytest.raises(PnmpcError, match="gimbal lock"):
         euler.inverse_rate_matrix(np.array([0.0, np.pi / 2, 0.0]))
+
+
+def test_base_rows_equal_the_separate_euler_functions() -> None:
+    """The task kinematics' plain-Python base rows against the numpy formulas they replace."""
+    rng = np.random.default_rng(9)
+    for _ in range(200):
+        a = rng.uniform([-np.pi, -1.5, -np.pi], [np.pi, 1.5, np.pi])
+        omega = rng.normal(size=3)
+        R = euler.rotation_from_euler132(a)
+        a_, Binv, Bdot = euler.base_rows(R.tolist(), omega.tolist())
+        np.testing.assert_allclose(a_, euler.euler132_from_rotation(R), rtol=0, atol=1e-15)
+        np.testing.assert_allclose(Binv, euler.inverse_rate_matrix(a_), rtol=1e-15, atol=1e-15)
+        adot = euler.inverse_rate_matrix(a_) @ omega
+        np.testing.assert_allclose(Bdot, euler.inverse_rate_matrix_dot(a_, adot), rtol=1e-13, atol=1e-13)
+    from pnmpc_core.errors import PnmpcError
+
+    with pytest.raises(PnmpcError, match="gimbal lock"):
+        euler.base_rows(euler.rotation_from_euler132(np.array([0.3, np.pi / 2, 0.1])).tolist(), [0.0, 0.0, 1.0])
+
+
+def test_task_kinematics_without_jdot_gives_the_same_pose_rate_and_jacobian(model: RobotModel) -> None:
+    ws_full, ws_light = model.create_workspace(), model.create_workspace()
+    rng = np.random.default_rng(10)
+    for _ in range(20):
+        q, v = random_state(model, rng)
+        task_kinematics(model, ws_full, q, v)
+        task_kinematics(model, ws_light, q, v, jdot=False)
+        np.testing.assert_array_equal(ws_light.mu, ws_full.mu)
+        np.testing.assert_array_equal(ws_light.mudot, ws_full.mudot)
+        np.testing.assert_array_equal(ws_light.J, ws_full.J)
+        np.testing.assert_array_equal(ws_light.ee_rotations, ws_full.ee_rotations)

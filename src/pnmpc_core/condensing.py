@@ -130,7 +130,10 @@ class CondensedQp:
             else None
         )
         T_full = np.kron(np.eye(len(self.blocks)), self.T)
-        self.W_s = T_full @ W_blocks @ T_full
+        W_s = T_full @ W_blocks @ T_full
+        # Exactly symmetric, as the Gram matrix is (numpy forms Y^T Y by a symmetric rank-k
+        # update): so is the Hessian, with no symmetrisation per sample.
+        self.W_s = 0.5 * (W_s + W_s.T)
 
     def build(
         self,
@@ -185,7 +188,6 @@ class CondensedQp:
         Yr = Y.reshape(-1, 1 + nu)  # one product over all nodes: zero columns cost less than a split
         G = Yr.T @ Yr
         H = G[1:, 1:] + self.W_s
-        H = 0.5 * (H + H.T)
         g = G[1:, 0].copy()
         # Limits: tau_j = J^T (F_ff_j - [R K_d] x_j + du_b(j)) + N^T tau0.
         Eaug, nodes = self._Eaug, self.limit_nodes
@@ -201,7 +203,8 @@ class CondensedQp:
         hi[: self.n_cut_rows] = INF
         np.subtract(-self.lim, c_lim, out=lo[self.n_cut_rows :].reshape(c_lim.shape))
         np.subtract(self.lim, c_lim, out=hi[self.n_cut_rows :].reshape(c_lim.shape))
-        scale = 1.0 / max(float(np.abs(H).max()), 1e-300)
+        # H is positive semi-definite, so its largest entry in magnitude is on its diagonal.
+        scale = 1.0 / max(float(H.diagonal().max()), 1e-300)
         H *= scale
         g *= scale
         return H, g, A, lo, hi, scale

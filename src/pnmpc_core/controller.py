@@ -245,6 +245,8 @@ class PnmpcController:
         self.Np = settings.horizon
         self.blocks = settings.blocking
         self.node_block = np.repeat(np.arange(len(self.blocks)), self.blocks)  # block used at node j
+        self._node_offsets = self.Ts * np.arange(self.Np + 1)  # node j at t + j Ts
+        self._saturation_level = model.torque_limits * (1.0 + 1e-6)  # beyond the solver's tolerance
         self.nu = n * len(self.blocks)
         # Variables scaled by Lambda0^1/2 (du = T s): the Hessian's condition drops by orders.
         self.T_blk = _sqrtm_spd(self.Lambda0)
@@ -383,7 +385,7 @@ class PnmpcController:
             d = bias(self.model, np.concatenate([td.mu, td.mudot]), y_m)
         self.last_bias_sample = d
         self.update_bias(d)
-        times = t + self.Ts * np.arange(self.Np + 1)
+        times = t + self._node_offsets
         mu_r, mud_r, mudd_r = self.reference.sample(times)
         e = task_error(lay, td.mu, mu_r[0])
         edot = td.mudot - mud_r[0]
@@ -415,7 +417,7 @@ class PnmpcController:
         tau = td.J.T @ F_cmd + td.N.T @ tau0
         lim = self.model.torque_limits
         tau_applied = np.minimum(np.maximum(tau, -lim), lim)  # np.clip, without its wrapper's cost
-        diag.saturated = bool((np.abs(tau) > lim * (1.0 + 1e-6)).any())  # beyond the solver's tolerance
+        diag.saturated = bool((np.abs(tau) > self._saturation_level).any())
         F_applied = td.Jbar.T @ tau_applied  # Jbar^T N^T = 0: the task force that reaches the task
         w_vec = F_applied - F_s + (-self.K_d @ edot)  # w = du - K_d z, du = F - F_s
         p = self.settings.passivity

@@ -83,3 +83,30 @@ def inverse_rate_matrix_dot(a: np.ndarray, adot: np.ndarray) -> np.ndarray:
             [c3 * sec2 * d2 - t2 * s3 * d3, 0.0, s3 * sec2 * d2 + t2 * c3 * d3],
         ]
     )
+
+
+def base_rows(r: list[list[float]], omega: list[float]) -> tuple[list[float], list[list[float]], list[list[float]]]:
+    """(a, B(a)^-1, d/dt B(a)^-1) from R (nested lists) and the body rate omega, in plain Python.
+
+    The task kinematics needs all three at every sample; on 3 x 3 values, Python floats cost a
+    fraction of the numpy calls of :func:`euler132_from_rotation`, :func:`inverse_rate_matrix`
+    and :func:`inverse_rate_matrix_dot` (the same formulas: test_model_dynamics compares them).
+    """
+    a2 = math.asin(min(1.0, max(-1.0, -r[0][1])))
+    a1 = math.atan2(r[2][1], r[1][1])
+    a3 = math.atan2(r[0][2], r[0][0])
+    s2, s3 = math.sin(a2), math.sin(a3)
+    c2, c3 = math.cos(a2), math.cos(a3)
+    _check_gimbal(a2, c2)
+    Binv = [[c3 / c2, 0.0, s3 / c2], [-s3, 0.0, c3], [s2 * c3 / c2, 1.0, s2 * s3 / c2]]
+    w0, w1, w2 = omega
+    d2 = Binv[1][0] * w0 + Binv[1][1] * w1 + Binv[1][2] * w2
+    d3 = Binv[2][0] * w0 + Binv[2][1] * w1 + Binv[2][2] * w2
+    t2 = s2 / c2
+    sec2 = 1.0 / (c2 * c2)
+    Bdot = [
+        [c3 * t2 / c2 * d2 - s3 / c2 * d3, 0.0, s3 * t2 / c2 * d2 + c3 / c2 * d3],
+        [-c3 * d3, 0.0, -s3 * d3],
+        [c3 * sec2 * d2 - t2 * s3 * d3, 0.0, s3 * sec2 * d2 + t2 * c3 * d3],
+    ]
+    return [a1, a2, a3], Binv, Bdot

@@ -193,33 +193,41 @@ def base_rotation(q: np.ndarray) -> np.ndarray:
     return pin.Quaternion(q[6], q[3], q[4], q[5]).normalized().toRotationMatrix()
 
 
-def task_kinematics(model: RobotModel, ws: Workspace, q: np.ndarray, v: np.ndarray) -> None:
+def task_kinematics(model: RobotModel, ws: Workspace, q: np.ndarray, v: np.ndarray, *, jdot: bool = True) -> None:
     """Fill ws.mu, ws.mudot, ws.J, ws.Jdot and ws.ee_rotations at (q, v).
 
     Base rows: Rdot_c = R v_lin; Euler rates adot = B(a)^-1 omega. Arm rows: the end
-    effector's linear and angular velocity in world axes (LOCAL_WORLD_ALIGNED).
+    effector's linear and angular velocity in world axes (LOCAL_WORLD_ALIGNED). With
+    ``jdot=False``, ws.Jdot is left as it was: the process model's output needs the pose and
+    the rate only, and the time variation is a third of the cost.
     """
     _check_state(model, q, v)
     m, d, lay = model.pin_model, ws.data, model.layout
-    pin.computeJointJacobiansTimeVariation(m, d, q, v)
+    if jdot:
+        pin.computeJointJacobiansTimeVariation(m, d, q, v)
+    else:
+        pin.computeJointJacobians(m, d, q)
     for fid in model.ee_frames:
         pin.updateFramePlacement(m, d, fid)
     J, Jdot = ws.J, ws.Jdot
     R = d.oMi[1].rotation  # the free flyer's placement: base to world
-    omega = v[3:6]
-    a = euler.euler132_from_rotation(R)
-    Binv = euler.inverse_rate_matrix(a)
+    r = R.tolist()
+    w0, w1, w2 = omega = v[3:6].tolist()
+    a, Binv, Binv_dot = euler.base_rows(r, omega)
     # Only the base's diagonal blocks of rows 0-5 are non-zero; they were zeroed at creation.
     J[0:3, 0:3] = R
     J[3:6, 3:6] = Binv
-    Jdot[0:3, 0:3] = R @ pin.skew(omega)
-    Jdot[3:6, 3:6] = euler.inverse_rate_matrix_dot(a, Binv.dot(omega))
+    if jdot:
+        # R skew(omega): row i is the cross product of R's row i with omega.
+        Jdot[0:3, 0:3] = [[x1 * w2 - x2 * w1, x2 * w0 - x0 * w2, x0 * w1 - x1 * w0] for x0, x1, x2 in r]
+        Jdot[3:6, 3:6] = Binv_dot
     ws.mu[0:3] = q[0:3]
     ws.mu[3:6] = a
     for i, fid in enumerate(model.ee_frames):
         rows = lay.arm_task[i]
         J[rows] = pin.getFrameJacobian(m, d, fid, LWA)
-        Jdot[rows] = pin.getFrameJacobianTimeVariation(m, d, fid, LWA)
+        if jdot:
+            Jdot[rows] = pin.getFrameJacobianTimeVariation(m, d, fid, LWA)
         oMf = d.oMf[fid]
         ws.ee_rotations[i] = oMf.rotation
         ws.mu[rows.start : rows.start + 3] = oMf.translation

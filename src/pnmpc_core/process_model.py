@@ -52,7 +52,7 @@ class ProcessModel:
 
     def output(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """y = [mu; mudot] (eq 9a)."""
-        task_kinematics(self.model, self.ws, q, v)
+        task_kinematics(self.model, self.ws, q, v, jdot=False)
         return np.concatenate([self.ws.mu, self.ws.mudot])
 
 

@@ -68,7 +68,8 @@ def task_dynamics(model: RobotModel, ws: Workspace, q: np.ndarray, v: np.ndarray
     N = ws.eye_v - Jbar @ J if model.has_null_space else np.zeros_like(ws.eye_v)
     CJbar = C @ Jbar
     Gamma = Jbar.T @ CJbar - Lambda @ (Jdot @ Jbar)
-    eta_N = Lambda @ ((JMinv @ C - Jdot) @ (N @ v))
+    Nv = N @ v
+    eta_N = Lambda @ (JMinv @ (C @ Nv) - Jdot @ Nv)
     return TaskDynamics(
         M=M,
         C=C,
