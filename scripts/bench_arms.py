@@ -25,7 +25,6 @@ import dataclasses
 import logging
 import math
 import os
-import platform
 import sys
 import tempfile
 import time
@@ -39,6 +38,7 @@ import numpy as np
 import pinocchio as pin
 import yaml
 
+from bench_machine import describe
 from plant_sim.plant import load_plant_settings
 from plant_sim.scenario.closed_loop import run_scenario
 from pnmpc_core.controller import PnmpcController, load_controller_settings
@@ -126,10 +126,7 @@ def main() -> int:
                 c.step(float(t), q, v, d if k else None)  # the bias samples of the recorded run
                 times["step"].append((time.perf_counter_ns() - t0) * 1e-6)
     after = load_average()
-    print(
-        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python "
-        f"{platform.python_version()}, numpy {np.__version__}, pinocchio {pin.__version__}; one core, one BLAS thread"
-    )
+    print(f"machine: {describe()}, numpy {np.__version__}, pinocchio {pin.__version__}; one core, one BLAS thread")
     print(f"load average (1, 5, 15 min): before {before}, after {after}")
     print(f"horizon {ctl.horizon}, blocking {list(ctl.blocking)}, solver {ctl.solver.backend}, {args.rounds} rounds\n")
     print("| arms | n_task | n_v | model eval median / p99 (us) | PNMPC step median / p99 (ms) | step / 1 arm |")

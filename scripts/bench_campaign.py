@@ -36,6 +36,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("MKL_NUM_THREADS", "1")
 
+from bench_machine import describe
 from plant_sim.campaign.run import plain_loop, run_campaign
 from plant_sim.campaign.sampling import campaign_rows
 from plant_sim.campaign.spec import CampaignSpec, load_spec
@@ -92,7 +93,7 @@ def main() -> int:
         spec, runs=args.plants, duration_s=duration, success=dataclasses.replace(spec.success, steady_from_s=steady)
     )
     object.__setattr__(base, "source", spec.source)
-    out: dict[str, Any] = {"machine": f"{platform.node()} {os.cpu_count()} cores", "python": sys.version.split()[0]}
+    out: dict[str, Any] = {"machine": f"{platform.node()}: {describe()}", "python": sys.version.split()[0]}
     print(f"machine: {out['machine']}, load {_load()}", flush=True)
 
     # 1. one run per controller, plain loop (the first plant)

@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import os
-import platform
 import sys
 import time
 
@@ -34,6 +33,7 @@ os.environ.setdefault("MKL_NUM_THREADS", "1")
 
 import numpy as np
 
+from bench_machine import describe
 from plant_sim.plant import PlantSettings
 from plant_sim.scenario.closed_loop import run_scenario
 from pnmpc_core.controller import ControllerSettings, PnmpcController, even_blocking, load_controller_settings
@@ -114,10 +114,7 @@ def main() -> int:
     cfg = default_config_dir()
     model = RobotModel.from_yaml(cfg / "robot.yaml")
     base = dataclasses.replace(load_controller_settings(cfg / "controller.yaml"), deadline_s=0.0)
-    print(
-        f"machine: {platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}, "
-        f"numpy {np.__version__}"
-    )
+    print(f"machine: {describe()}, numpy {np.__version__}")
     print("load average (1, 5, 15 min): {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()))
     print(f"recording {args.duration:g} s of the paper scenario ...", flush=True)
     states = record_states(model, base, args.duration)

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import sys
 import time
 
@@ -23,6 +22,7 @@ os.environ.setdefault("MKL_NUM_THREADS", "1")
 import numpy as np
 import pinocchio as pin
 
+from bench_machine import describe
 from pnmpc_core.description import default_config_dir
 from pnmpc_core.model import RobotModel
 from pnmpc_core.task_space import task_dynamics
@@ -57,10 +57,7 @@ def main() -> int:
         _ = td.jdot_v
         times[k] = (time.perf_counter_ns() - t0) * 1e-3
     med, p99 = np.percentile(times, [50, 99])
-    print(
-        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
-        f"Python {platform.python_version()}, numpy {np.__version__}, pinocchio {pin.__version__}"
-    )
+    print(f"machine: {describe()}, numpy {np.__version__}, pinocchio {pin.__version__}")
     print(f"model: {model.layout.n_task} x {model.layout.n_v} task Jacobian, {args.samples} random states, one core")
     print(
         f"full evaluation (M, C, J, Jdot v, Minv, Lambda, Jbar, N, Gamma, eta_N): median {med:.1f} us, p99 {p99:.1f} us"

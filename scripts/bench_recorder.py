@@ -24,6 +24,7 @@ from pathlib import Path
 
 import yaml
 
+from bench_machine import describe
 from pnmpc_core.description import default_config_dir
 from pnmpc_ros.bag import BagReader, BagWriter  # importing pnmpc_ros sets up the ROS environment
 
@@ -163,6 +164,7 @@ def main() -> int:
     ap.add_argument("--suite-rates", default="500,250", help="comma-separated sample rates (Hz) of the recorded suite")
     ap.add_argument("--suite-only", action="store_true", help="only the recorded-suite part")
     args = ap.parse_args()
+    print(f"machine: {describe()}; load average {os.getloadavg()[0]:.2f}", flush=True)
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)
         if not args.suite_only:

@@ -34,6 +34,7 @@ from pathlib import Path
 
 import yaml
 
+from bench_machine import describe
 from pnmpc_core.description import default_config_dir
 from pnmpc_ros.ros_env import ensure_ros_environment
 
@@ -187,6 +188,7 @@ def main() -> int:
         help="comma-separated mode:rate_hz pairs; mode lockstep, realtime or split (realtime with --servo)",
     )
     args = ap.parse_args()
+    print(f"machine: {describe()}; load average {os.getloadavg()[0]:.2f}", flush=True)
     print(
         "| mode | rate | samples | latency median (ms) | p99 (ms) | p99.9 (ms) | max (ms) | missed samples | miss rate "
         "| overruns | bias held | no reference | fallbacks | sim s per wall s | tracking RMS (mm, t >= 2 s) "
