@@ -36,13 +36,14 @@ def rotation_from_euler132(a: np.ndarray) -> np.ndarray:
     )
 
 
+def _angles(r: list[list[float]]) -> list[float]:
+    a2 = math.asin(min(1.0, max(-1.0, -r[0][1])))
+    return [math.atan2(r[2][1], r[1][1]), a2, math.atan2(r[0][2], r[0][0])]
+
+
 def euler132_from_rotation(R: np.ndarray) -> np.ndarray:
     """The angles a with a2 in [-pi/2, pi/2] and a1, a3 in (-pi, pi]."""
-    r = R.tolist()
-    a2 = math.asin(min(1.0, max(-1.0, -r[0][1])))
-    a1 = math.atan2(r[2][1], r[1][1])
-    a3 = math.atan2(r[0][2], r[0][0])
-    return np.array([a1, a2, a3])
+    return np.array(_angles(R.tolist()))
 
 
 def rate_matrix(a: np.ndarray) -> np.ndarray:
@@ -57,56 +58,49 @@ def _check_gimbal(a2: float, c2: float) -> None:
         raise PnmpcError(f"1-3-2 Euler angles at gimbal lock: a2 = {math.degrees(a2):.6f} deg")
 
 
-def inverse_rate_matrix(a: np.ndarray) -> np.ndarray:
-    """B(a)^-1: adot = B^-1 @ omega. Raises at gimbal lock."""
-    a2, a3 = float(a[1]), float(a[2])
+def _trig(a2: float, a3: float) -> tuple[float, float, float, float]:
+    """(s2, c2, s3, c3); raises at gimbal lock."""
     s2, s3 = math.sin(a2), math.sin(a3)
     c2, c3 = math.cos(a2), math.cos(a3)
     _check_gimbal(a2, c2)
-    return np.array([[c3 / c2, 0.0, s3 / c2], [-s3, 0.0, c3], [s2 * c3 / c2, 1.0, s2 * s3 / c2]])
+    return s2, c2, s3, c3
+
+
+def _inverse_rate(s2: float, c2: float, s3: float, c3: float) -> list[list[float]]:
+    return [[c3 / c2, 0.0, s3 / c2], [-s3, 0.0, c3], [s2 * c3 / c2, 1.0, s2 * s3 / c2]]
+
+
+def _inverse_rate_dot(s2: float, c2: float, s3: float, c3: float, d2: float, d3: float) -> list[list[float]]:
+    t2 = s2 / c2
+    sec2 = 1.0 / (c2 * c2)
+    # Entries of B^-1 as functions of (a2, a3), differentiated by the chain rule.
+    return [
+        [c3 * t2 / c2 * d2 - s3 / c2 * d3, 0.0, s3 * t2 / c2 * d2 + c3 / c2 * d3],
+        [-c3 * d3, 0.0, -s3 * d3],
+        [c3 * sec2 * d2 - t2 * s3 * d3, 0.0, s3 * sec2 * d2 + t2 * c3 * d3],
+    ]
+
+
+def inverse_rate_matrix(a: np.ndarray) -> np.ndarray:
+    """B(a)^-1: adot = B^-1 @ omega. Raises at gimbal lock."""
+    return np.array(_inverse_rate(*_trig(float(a[1]), float(a[2]))))
 
 
 def inverse_rate_matrix_dot(a: np.ndarray, adot: np.ndarray) -> np.ndarray:
     """d/dt B(a)^-1 for the Euler rates adot (the attitude rows of Jdot)."""
-    a2, a3 = float(a[1]), float(a[2])
-    s2, s3 = math.sin(a2), math.sin(a3)
-    c2, c3 = math.cos(a2), math.cos(a3)
-    _check_gimbal(a2, c2)
-    d2, d3 = float(adot[1]), float(adot[2])
-    t2 = s2 / c2
-    sec2 = 1.0 / (c2 * c2)
-    # Entries of B^-1 as functions of (a2, a3), differentiated by the chain rule.
-    return np.array(
-        [
-            [c3 * t2 / c2 * d2 - s3 / c2 * d3, 0.0, s3 * t2 / c2 * d2 + c3 / c2 * d3],
-            [-c3 * d3, 0.0, -s3 * d3],
-            [c3 * sec2 * d2 - t2 * s3 * d3, 0.0, s3 * sec2 * d2 + t2 * c3 * d3],
-        ]
-    )
+    return np.array(_inverse_rate_dot(*_trig(float(a[1]), float(a[2])), float(adot[1]), float(adot[2])))
 
 
 def base_rows(r: list[list[float]], omega: list[float]) -> tuple[list[float], list[list[float]], list[list[float]]]:
     """(a, B(a)^-1, d/dt B(a)^-1) from R (nested lists) and the body rate omega, in plain Python.
 
     The task kinematics needs all three at every sample; on 3 x 3 values, Python floats cost a
-    fraction of the numpy calls of :func:`euler132_from_rotation`, :func:`inverse_rate_matrix`
-    and :func:`inverse_rate_matrix_dot` (the same formulas: test_model_dynamics compares them).
+    fraction of the numpy calls of the three functions above (test_model_dynamics compares them).
     """
-    a2 = math.asin(min(1.0, max(-1.0, -r[0][1])))
-    a1 = math.atan2(r[2][1], r[1][1])
-    a3 = math.atan2(r[0][2], r[0][0])
-    s2, s3 = math.sin(a2), math.sin(a3)
-    c2, c3 = math.cos(a2), math.cos(a3)
-    _check_gimbal(a2, c2)
-    Binv = [[c3 / c2, 0.0, s3 / c2], [-s3, 0.0, c3], [s2 * c3 / c2, 1.0, s2 * s3 / c2]]
+    a = _angles(r)
+    trig = _trig(a[1], a[2])
+    Binv = _inverse_rate(*trig)
     w0, w1, w2 = omega
     d2 = Binv[1][0] * w0 + Binv[1][1] * w1 + Binv[1][2] * w2
     d3 = Binv[2][0] * w0 + Binv[2][1] * w1 + Binv[2][2] * w2
-    t2 = s2 / c2
-    sec2 = 1.0 / (c2 * c2)
-    Bdot = [
-        [c3 * t2 / c2 * d2 - s3 / c2 * d3, 0.0, s3 * t2 / c2 * d2 + c3 / c2 * d3],
-        [-c3 * d3, 0.0, -s3 * d3],
-        [c3 * sec2 * d2 - t2 * s3 * d3, 0.0, s3 * sec2 * d2 + t2 * c3 * d3],
-    ]
-    return [a1, a2, a3], Binv, Bdot
+    return a, Binv, _inverse_rate_dot(*trig, d2, d3)
