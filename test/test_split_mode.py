@@ -35,6 +35,8 @@ TS = 0.002
 TS_NS = 2_000_000
 PNMPC = shutil.which("pnmpc") or str(Path(sys.executable).with_name("pnmpc"))
 LISTENER = Path(__file__).parent / "helpers" / "diag_listener.py"
+#: Above the realtime nodes (SCHED_FIFO 50-80 in config/suite.yaml), which can fill both cores.
+LISTENER_ARGS = ("--seconds", "120", "--priority", "85")
 
 
 class Sent:
@@ -287,13 +289,14 @@ def _params_250_hz(tmp_path: Path) -> Path:
 def test_realtime_split_mode_run_completes_and_its_diagnostics_carry_the_plan_age(procs: Procs, tmp_path) -> None:
     domain_id = domain(12)
     out = tmp_path / "diag.json"
-    listener = procs.start([sys.executable, LISTENER, out, "--seconds", "120"], env=ros_env(domain_id))
+    listener = procs.start([sys.executable, LISTENER, out, *LISTENER_ARGS], env=ros_env(domain_id))
     listener.wait_line("listener up", 60)
     cmd = [PNMPC, "start", "--domain-id", str(domain_id), "--localhost-only", "--mode", "realtime", "--servo"]
     suite = procs.start([*cmd, "--params-file", str(_params_250_hz(tmp_path)), "--duration", "3", "--quiet"])
     assert suite.wait(timeout=150) == 0, suite.stderr
     assert listener.interrupt(timeout=30) == 0, listener.stderr
     got = json.loads(out.read_text())
+    assert {f"{topo.PLANT}/servo", topo.PLANT} <= set(got["last"]), (sorted(got["last"]), listener.stdout)
     servo = got["last"]["plant_simulator/servo"]
     plant = got["last"][topo.PLANT]
     assert int(servo["plans"]) >= 1  # the controller's plans reached the servo
@@ -321,7 +324,7 @@ def test_an_intruders_plans_are_refused_in_split_mode_and_the_servo_tracks_as_wi
     for case in ("clean", "intruded"):
         domain_id = domain(13)
         out = tmp_path / f"{case}.json"
-        listener = procs.start([sys.executable, LISTENER, out, "--seconds", "120"], env=ros_env(domain_id))
+        listener = procs.start([sys.executable, LISTENER, out, *LISTENER_ARGS], env=ros_env(domain_id))
         listener.wait_line("listener up", 60)
         intruder = None
         if case == "intruded":
@@ -332,7 +335,9 @@ def test_an_intruders_plans_are_refused_in_split_mode_and_the_servo_tracks_as_wi
         suite = procs.start([*cmd, "--params-file", str(params), "--duration", "3", "--quiet"])
         assert suite.wait(timeout=150) == 0, suite.stderr
         assert listener.interrupt(timeout=30) == 0, listener.stderr
-        plant = json.loads(out.read_text())["last"][topo.PLANT]
+        got = json.loads(out.read_text())["last"]
+        assert topo.PLANT in got, (case, sorted(got), listener.stdout)
+        plant = got[topo.PLANT]
         rms[case] = float(plant["tracking_rms_m"])
         if intruder is not None:
             assert intruder.interrupt(timeout=30) == 0, intruder.stderr
@@ -340,7 +345,11 @@ def test_an_intruders_plans_are_refused_in_split_mode_and_the_servo_tracks_as_wi
             refused = {k: int(v) for k, v in plant.items() if k.startswith(f"rejected {topo.PLAN.name} unauthorised")}
             print(f"intruder: {sent} plans sent; the plant refused {refused}; tracking RMS {rms}")
             assert sent >= 10, sent  # 24-582 seen: on the normal scheduler it matches, and runs, when it can
-            assert sum(refused.values()) >= 0.5 * sent, refused  # best effort, keep last 1: some never arrive
+            # Best effort, keep last 1: of those sent, the share that reaches the plant is the
+            # machine's (over half on the Xeon, 28 of 64 on a slower EPYC). What the test needs is
+            # that enough arrived to wreck the tracking had they been taken (one plan steers
+            # the ticks until the next plan; taken, they made the RMS 5.5 mm), and that each was refused.
+            assert sum(refused.values()) >= 10, refused
             assert refused.get(f"rejected {topo.PLAN.name} unauthorised (intruder)", 0) >= 1, refused
     # Taken (the check switched off by hand), its plans (du 50 at every sample) made the RMS 5.5 mm
     # against 0.038 mm. Refused: a clean run's tracking, within its run-to-run spread.
