@@ -154,6 +154,9 @@ def test_the_controllers_qp_equals_the_stacked_matrices_at_random_states(
         )
         cut = ctl.n_cut_rows
         assert _close(Hs, ref[0])
+        # The build relies on both: no symmetrisation per sample, the scale from the diagonal.
+        assert np.array_equal(Hs, Hs.T)
+        assert np.abs(Hs).max() == Hs.diagonal().max()
         assert _close(gs, ref[1])
         assert _close(As[cut:], ref[2])
         assert _close(lo[cut:], ref[3])
@@ -217,6 +220,8 @@ def test_the_build_holds_for_any_gains_and_weights_not_only_multiples_of_lambda0
             lim=lim,
         )
         assert _close(Hs, ref[0])
+        assert np.array_equal(Hs, Hs.T)
+        assert np.abs(Hs).max() == Hs.diagonal().max()
         assert _close(gs, ref[1])
         assert _close(As[2:], ref[2])
         assert _close(lo[2:], ref[3])
