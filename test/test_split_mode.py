@@ -207,6 +207,50 @@ def test_with_the_runs_key_the_servo_takes_only_the_controllers_signed_plans_and
     assert process.cmd.get(0) is applied[0]
 
 
+@pytest.mark.parametrize("servo", [False, True])
+def test_in_split_mode_the_process_model_waits_for_the_servos_command_instead_of_holding_the_one_before(
+    model: RobotModel, servo: bool
+) -> None:
+    """At full rate a command not in by the next sample was late, and the plant held the one before,
+    so y_m is predicted under that one. The servo applies a command at every tick: there one not in
+    yet is only late on the wire, and a y_m under the one before would hand the controller a false
+    bias. So in split mode y_m(k) waits for the servo's command of sample k - 1."""
+    lay = model.layout
+    pubs = Sent()
+    process = ProcessModelLogic(model, TS, "realtime", pubs, servo=servo)
+    take = {t.name: h for t, h in process.handlers()}
+    command = take[(topo.SERVO_COMMAND if servo else topo.COMMAND).name]
+    q, v = model.initial_state()
+    tau_a = 0.5 * model.torque_limits
+    tau_b = -0.5 * model.torque_limits
+    ns = [k * m.stamp_ns(TS) for k in range(3)]
+
+    def state(k: int) -> None:
+        take[topo.JOINT_STATES.name](m.joint_state_msg(lay, ns[k], q[7:], v[6:], np.zeros(lay.n_v - 6)))
+        take[topo.BASE_ODOM.name](m.odom_msg(ns[k], q[:7], v[:6]))
+
+    def y_m(k: int) -> np.ndarray | None:
+        out = [msg for msg in pubs.sent.get(topo.MODEL_OUTPUT.name, []) if m.from_stamp(msg.header.stamp) == ns[k]]
+        return m.parse_task_vector(lay, out[-1]) if out else None
+
+    def predicted(tau: np.ndarray) -> np.ndarray:
+        return process.process.output(*process.process.predict(q, v, tau))
+
+    state(0)
+    command(m.command_msg(lay, ns[0], tau_a))
+    np.testing.assert_array_equal(y_m(1), predicted(tau_a))
+    state(1)
+    state(2)  # sample 1's command is not in
+    if not servo:
+        np.testing.assert_array_equal(y_m(2), predicted(tau_a))  # the plant held tau_a over sample 1
+        return
+    assert y_m(2) is None
+    assert [m.from_stamp(b.header.stamp) for b in pubs.sent[topo.BIAS.name]] == ns[:2]  # no d(2) either
+    command(m.command_msg(lay, ns[1], tau_b))
+    np.testing.assert_array_equal(y_m(2), predicted(tau_b))
+    assert not np.allclose(predicted(tau_a), predicted(tau_b))
+
+
 @pytest.mark.parametrize("mode", ["lockstep", "realtime"])
 def test_every_writer_of_a_topic_has_the_same_qos_in_each_mode(mode: str) -> None:
     """Split mode's servo writes /diagnostics beside the controller: one reliability, durability

@@ -100,9 +100,12 @@ class ProcessModelLogic(StateLogic):
         prev = ns - self.Ts_ns
         has_prev = self.js.get(prev) is not None and self.odom.get(prev) is not None
         if ns not in self.y_m and has_prev:
-            if self.mode == "lockstep":
-                return  # y_m(k) waits for the command of sample k - 1
-            # Realtime: that command missed its deadline, so the plant held the newest one before.
+            if self.mode == "lockstep" or self.servo:
+                # y_m(k) waits for the command of sample k - 1. In split mode the servo applies a
+                # command at every tick: one not in yet is late on the wire, not held by the plant,
+                # and a y_m under the one before would feed the controller a false bias.
+                return
+            # Full-rate realtime: that command missed its deadline, so the plant held the newest one before.
             self._publish_prediction(prev, self.cmd.newest_at_or_before(prev - 1))
         q, v = self.state(ns)
         n = self.layout.n_task
