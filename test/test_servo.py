@@ -4,7 +4,8 @@
 - with a stale plan (or none) it is F_s alone, and says so;
 - its applied input never violates eq 15 (randomised states and plans, hypothesis);
 - in the offline split loop (MPC every 4th tick, servo at every tick) it tracks the paper's
-  scenario to the controller's own targets, with the limits enforced.
+  scenario to the controller's own targets, with the limits enforced;
+- a late plan is played from the tick it is taken: with plans 1-4 ticks late it tracks as lockstep.
 """
 
 from __future__ import annotations
@@ -162,6 +163,51 @@ def test_servo_takes_a_shorter_plan_age_limit_from_its_settings(model: RobotMode
     plan = Plan(t=0.0, sample_time_s=0.002, blocking=settings.blocking, du=np.zeros((3, 18)), a_b=np.zeros(18))
     assert not servo.step(ws, 0.002, q, v, plan).diagnostics.stale
     assert servo.step(ws, 0.004, q, v, plan).diagnostics.stale
+
+
+def test_a_late_plan_is_played_from_the_tick_it_is_taken_and_goes_stale_by_its_stamp(
+    model: RobotModel, settings
+) -> None:
+    """Taken three ticks after its stamp, a plan applies its first block first (not the block its
+    stamp points to), and it still goes stale one horizon after its stamp."""
+    ref = make_reference(settings.reference, model.layout, initial_task_pose(model))
+    servo = Servo(model, settings, ref)
+    ws = servo.create_workspace()
+    q, v = model.initial_state()
+    Ts, n = 0.002, model.layout.n_task
+    du = np.arange(1.0, 4.0)[:, None] * np.ones((3, n))  # block b has du = b + 1
+    plan = Plan(t=0.0, sample_time_s=Ts, blocking=(1, 3, 6), du=du, a_b=np.zeros(n))
+    taken = 3 * Ts
+    blocks = [servo.step(ws, taken + j * Ts, q, v, plan, taken_at=taken).diagnostics.block for j in range(7)]
+    assert blocks == [0, 1, 1, 1, 2, 2, 2]  # by the stamp alone: [1, 2, 2, 2, 2, 2, 2]
+    assert [servo.step(ws, taken + j * Ts, q, v, plan).diagnostics.block for j in range(2)] == [1, 2]
+    so = servo.step(ws, taken, q, v, plan, taken_at=taken)
+    np.testing.assert_array_equal(so.du, du[0])
+    assert servo.step(ws, plan.horizon_s, q, v, plan, taken_at=taken).diagnostics.stale
+    assert ws.counts_by_reason == {"plan older than its horizon": 1}
+
+
+@pytest.mark.parametrize(("play_from", "tracks"), [("taken", True), ("stamp", False)])
+def test_split_loop_with_plans_one_to_four_ticks_late_tracks_when_each_is_played_from_when_it_is_taken(
+    model: RobotModel, settings, play_from: str, tracks: bool
+) -> None:
+    """The suite's servo gets its plans 1-4 ticks after their samples (DDS, a busy controller).
+    Played from their stamps, a late plan's first moves are never applied, and its later blocks
+    act on a state they were not planned for: the loop then tracks 50x worse than lockstep (and
+    diverges for longer delays). Played from the tick it is taken, it tracks as lockstep does."""
+    split = dataclasses.replace(settings, blocking=(2, 2, 6))  # scripts/bench_suite.py's split blocks at 500 Hz
+    plant = load_plant_settings(CONFIG / "plant.yaml")
+    m = run_split_scenario(
+        model, plant, split, mpc_every=1, duration_s=3.0, plan_delay_ticks=(1, 4), play_from=play_from
+    ).metrics
+    assert m["passivity_violations"] == 0
+    assert m["servo_infeasible"] == 0
+    if tracks:
+        assert m["rms_position_error_m"] <= 1e-5  # lockstep: 0.0051 mm
+        assert m["settling_time_s"] is not None
+        assert m["settling_time_s"] <= 1.0
+    else:
+        assert m["rms_position_error_m"] > 1e-4
 
 
 @pytest.mark.parametrize("ball", [False, True], ids=["half-space (nu_p = 0)", "ball (rho, nu_p > 0)"])

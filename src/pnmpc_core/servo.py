@@ -25,6 +25,14 @@ applies the safe command (pnmpc_core.safety: rate damping within the limits), fl
 A plan older than its horizon (or none, or one from the future) gives F_s alone, flagged; F_s
 keeps the last plan's bias estimate a_b, as the controller's own fallback does.
 
+A late plan is played from the tick the servo takes it, not from its stamp: block 0, the move
+the MPC wants applied first, comes first. Counted from the stamp, a plan that arrives k ticks
+late skips its first k moves, and its later blocks, planned for the state those moves lead
+to, act on a state that never had them. In the offline split loop (500 Hz, blocks of 2, 2 and
+6 ticks) plans 1-4 ticks late then track 57x worse than lockstep, and a steady 2 ticks of delay
+loses the track; played from when it is taken, the same plans track as lockstep does
+(``test_servo``, docs/performance.md). Staleness is still told by the stamp.
+
 The pieces are kept the Pinocchio way: :class:`Servo` holds the constants (gains, limits,
 reference), :class:`ServoWorkspace` the buffers and counters of one loop.
 """
@@ -163,8 +171,23 @@ class Servo:
     def max_age_s(self, plan: Plan) -> float:
         return self.settings.max_plan_age_s if self.settings.max_plan_age_s > 0 else plan.horizon_s
 
-    def step(self, ws: ServoWorkspace, t: float, q: np.ndarray, v: np.ndarray, plan: Plan | None) -> ServoOutput:
-        """The input at time ``t`` and state (q, v) under ``plan`` (None: F_s alone)."""
+    def step(
+        self,
+        ws: ServoWorkspace,
+        t: float,
+        q: np.ndarray,
+        v: np.ndarray,
+        plan: Plan | None,
+        *,
+        taken_at: float | None = None,
+    ) -> ServoOutput:
+        """The input at time ``t`` and state (q, v) under ``plan`` (None: F_s alone).
+
+        ``taken_at``: the first tick the plan was applied at (None: its stamp). The blocks are
+        counted from there, so that a plan that comes late is played from its first move on
+        instead of from the block its stamp points to (see the module's note on late plans);
+        whether it is stale is still told by its age, t minus its stamp.
+        """
         lay = self.model.layout
         td = task_dynamics(self.model, ws.model_ws, q, v)
         diag = ServoDiagnostics(t=t, constraint_imposed=self.imposes_passivity)
@@ -179,7 +202,7 @@ class Servo:
             age = t - plan.t
             diag.plan_age_s = age
             a_b = plan.a_b  # the bias estimate holds even when the plan's du no longer does
-            block = plan.block_at(t)
+            block = plan.block_at(t if taken_at is None else plan.t + max(0.0, t - taken_at))
             if age < -1e-9 * plan.sample_time_s:
                 reason = "plan from the future"
             elif block is None or age >= self.max_age_s(plan) - 1e-9 * plan.sample_time_s:

@@ -127,6 +127,7 @@ class ServoLoop:
         self.Ts_ns = Ts_ns
         self.now = now
         self.plan: Plan | None = None
+        self.taken_at: float | None = None  # the first tick the plan was applied at (s): its blocks count from there
         self.plans = 0  # plans taken
         self.first_plan_at: float | None = None
         self.last_plan_at = 0.0
@@ -144,6 +145,7 @@ class ServoLoop:
         if self.plan is not None and ns <= m.stamp_ns(self.plan.t):
             return "stale"
         self.plan = plan
+        self.taken_at = None  # set by the first tick that applies it
         self.plans += 1
         t = self.now()
         if self.first_plan_at is None:
@@ -153,7 +155,9 @@ class ServoLoop:
 
     def tick(self, ns: int, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         t0 = time.perf_counter()
-        out = self.servo.step(self.ws, ns * 1e-9, q, v, self.plan)
+        if self.plan is not None and self.taken_at is None:
+            self.taken_at = ns * 1e-9
+        out = self.servo.step(self.ws, ns * 1e-9, q, v, self.plan, taken_at=self.taken_at)
         self.step_ms.add(1e3 * (time.perf_counter() - t0))
         d = out.diagnostics
         if not math.isnan(d.plan_age_s):
