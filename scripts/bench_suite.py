@@ -37,6 +37,7 @@ import yaml
 from bench_machine import describe
 from pnmpc_core.description import default_config_dir
 from pnmpc_ros.ros_env import ensure_ros_environment
+from pnmpc_ros.wiring import topology as topo
 
 
 def plant_diagnostics(domain: int, seconds: float, mode: str) -> subprocess.Popen[str]:
@@ -97,8 +98,19 @@ MAX_AHEAD_S = 0.1
 SPLIT_BLOCKS_S = (0.004, 0.004, 0.012)
 
 
+#: Split mode's planner side: off the critical path, which is the plant's servo.
+PLANNER_NODES = (topo.CONTROLLER, topo.PROCESS, topo.REFERENCE)
+
+
 def run(
-    mode: str, sample_time: float, seconds: float, domain: int, tmp: Path, priorities: bool, servo: bool = False
+    mode: str,
+    sample_time: float,
+    seconds: float,
+    domain: int,
+    tmp: Path,
+    priorities: bool,
+    servo: bool = False,
+    planner_priorities: bool = True,
 ) -> dict[str, str]:
     cfg = default_config_dir()
     ctl = yaml.safe_load((cfg / "controller.yaml").read_text())
@@ -118,6 +130,9 @@ def run(
         for section in params.values():
             section["ros__parameters"].pop("realtime_priority", None)
         params["/**"]["ros__parameters"]["realtime_priority"] = 0
+    if servo and not planner_priorities:  # the plant alone in real time
+        for node in PLANNER_NODES:
+            params[node]["ros__parameters"]["realtime_priority"] = 0
     params_path = tmp / f"suite_{mode}_{'split_' if servo else ''}{int(1 / sample_time)}.yaml"
     params_path.write_text(yaml.safe_dump(params))
     start = [
@@ -183,6 +198,12 @@ def main() -> int:
         help="every node on the normal scheduler (realtime_priority 0), as with realtime_priority unset",
     )
     ap.add_argument(
+        "--planner-normal-scheduler",
+        action="store_true",
+        help="split runs: the controller, process model and reference generator on the normal scheduler, "
+        "the plant alone under SCHED_FIFO (docs/performance.md, RT throttling)",
+    )
+    ap.add_argument(
         "--runs",
         default="realtime:500,realtime:1000,lockstep:500,split:500,split:1000",
         help="comma-separated mode:rate_hz pairs; mode lockstep, realtime or split (realtime with --servo)",
@@ -203,7 +224,16 @@ def main() -> int:
         for i, (kind, Ts) in enumerate(runs):
             servo = kind == "split"
             mode = "realtime" if servo else kind
-            d = run(mode, Ts, args.seconds, args.domain_id + i, tmp, not args.no_priorities, servo)
+            d = run(
+                mode,
+                Ts,
+                args.seconds,
+                args.domain_id + i,
+                tmp,
+                not args.no_priorities,
+                servo,
+                not args.planner_normal_scheduler,
+            )
             cpu = d.pop("cpu_ms_per_sample")
             if mode == "realtime":  # per sample period of wall time: a lockstep sample has no fixed period
                 cpu_tables.append((f"{kind} {1 / Ts:.0f} Hz", cpu))

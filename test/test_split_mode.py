@@ -125,8 +125,8 @@ def test_a_malformed_plan_is_refused_saying_why(model: RobotModel, spoil, messag
 
 def test_plant_servo_tick_publishes_the_sample_then_applies_the_servo_without_waiting(model, settings) -> None:
     """Each tick: the sample out, the servo's torque at its state (F_s while no plan came, then
-    the plan), the next sample integrated; a plan from the future or older than the one held is
-    refused; the status on /diagnostics carries the plan age."""
+    the plan, played from the tick it is taken); the next sample integrated; a plan from the
+    future or older than the one held is refused; the status on /diagnostics carries the plan age."""
     pub, clock = Sent(), Clockwork()
     plant = _plant_logic(model, settings, pub, clock)
     assert [t.name for t, _ in plant.handlers()] == [topo.PLAN.name]
@@ -148,11 +148,15 @@ def test_plant_servo_tick_publishes_the_sample_then_applies_the_servo_without_wa
     handler(m.plan_msg(model.layout, Plan(t=TS, sample_time_s=TS, blocking=(1, 3, 6), du=plan.du, a_b=plan.a_b)))
     assert plant.servo.plans == 1
     assert plant.rejections.counts == {(topo.PLAN.name, "future"): 1, (topo.PLAN.name, "stale"): 1}
+    blocks = []
     for _ in range(3):
         plant.poll()
+        blocks.append(plant.servo.last.block)
         clock.t += TS
     assert plant.servo.ws.stale_ticks == 3  # the plan applied at the three ticks after it
-    assert plant.servo.last.block == 1  # 3 ticks old (nodes 1-3 are block 1)
+    # taken at tick 3, a tick after its stamp: played from there, block 0 first (by its stamp: 1, 1, 1)
+    assert blocks == [0, 1, 1]
+    assert plant.servo.taken_at == pytest.approx(3 * TS)
     status = [s for s in pub.sent[topo.SERVO_DIAGNOSTICS.name] if s.status[0].name == "plant_simulator/servo"]
     assert status
     values = {kv.key: kv.value for kv in status[-1].status[0].values}
