@@ -17,6 +17,7 @@ pnmpc_controller:
     variant: pnmpc            # pnmpc | pnmpc1 | nmpc | passivity (read-only)
     horizon: 10               # read-only
     realtime_priority: 70
+    split_realtime_priority: 0  # split mode (--servo): off the servo's critical path, on the normal scheduler
     weights.position: 1.0     # changeable while running (ros2 param set)
     weights.velocity: 10.0
     weights.input: 1.0e-4
@@ -24,8 +25,10 @@ pnmpc_controller:
 process_model:
   ros__parameters:
     realtime_priority: 60     # below the controller: at 500 Hz its work would delay the step (75 measured worse)
+    split_realtime_priority: 0
 reference_generator:
   ros__parameters:
     realtime_priority: 50     # a window every 20 ms, cheap, and the controller cannot run without one
+    split_realtime_priority: 0
     window_every: 10          # samples between two reference windows
     lookahead: 31             # points per window: two blocks and a horizon (>= window_every + horizon + 1)

@@ -110,7 +110,7 @@ def run(
     tmp: Path,
     priorities: bool,
     servo: bool = False,
-    planner_priorities: bool = True,
+    planner_fifo: bool = False,
 ) -> dict[str, str]:
     cfg = default_config_dir()
     ctl = yaml.safe_load((cfg / "controller.yaml").read_text())
@@ -130,9 +130,9 @@ def run(
         for section in params.values():
             section["ros__parameters"].pop("realtime_priority", None)
         params["/**"]["ros__parameters"]["realtime_priority"] = 0
-    if servo and not planner_priorities:  # the plant alone in real time
+    if servo and planner_fifo:  # the planner under SCHED_FIFO too, as in full-rate mode
         for node in PLANNER_NODES:
-            params[node]["ros__parameters"]["realtime_priority"] = 0
+            params[node]["ros__parameters"]["split_realtime_priority"] = -1
     params_path = tmp / f"suite_{mode}_{'split_' if servo else ''}{int(1 / sample_time)}.yaml"
     params_path.write_text(yaml.safe_dump(params))
     start = [
@@ -198,10 +198,11 @@ def main() -> int:
         help="every node on the normal scheduler (realtime_priority 0), as with realtime_priority unset",
     )
     ap.add_argument(
-        "--planner-normal-scheduler",
+        "--planner-fifo",
         action="store_true",
-        help="split runs: the controller, process model and reference generator on the normal scheduler, "
-        "the plant alone under SCHED_FIFO (docs/performance.md, RT throttling)",
+        help="split runs: the controller, process model and reference generator under SCHED_FIFO at their "
+        "realtime_priority, as in full-rate mode, instead of on the normal scheduler (config/suite.yaml's "
+        "split_realtime_priority; docs/performance.md, RT throttling)",
     )
     ap.add_argument(
         "--runs",
@@ -232,7 +233,7 @@ def main() -> int:
                 tmp,
                 not args.no_priorities,
                 servo,
-                not args.planner_normal_scheduler,
+                args.planner_fifo,
             )
             cpu = d.pop("cpu_ms_per_sample")
             if mode == "realtime":  # per sample period of wall time: a lockstep sample has no fixed period

@@ -8,6 +8,7 @@ import os
 import shutil
 import signal
 import sys
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -358,3 +359,29 @@ def test_every_node_answers_parameter_requests(procs: Procs, tmp_path) -> None:
         assert values["use_sim_time"] is True, (name, values)
         assert values["robot_config"].endswith("robot.yaml")
     assert suite.interrupt(timeout=30) == 0
+
+
+@pytest.mark.parametrize(("split", "policy", "priority"), [(0, os.SCHED_OTHER, 0), (-1, os.SCHED_FIFO, 70)])
+def test_in_split_mode_a_planner_node_takes_split_realtime_priority_over_realtime_priority(
+    procs: Procs, split: int, policy: int, priority: int
+) -> None:
+    """config/suite.yaml runs the planner's nodes on the normal scheduler in split mode (0), off the
+    servo's critical path; -1 keeps their full-rate SCHED_FIFO priority."""
+    if split == -1 and os.sched_get_priority_max(os.SCHED_FIFO) < priority:
+        pytest.skip("no SCHED_FIFO here")
+    args = ["mode:=realtime", "servo:=true", "realtime_priority:=70", f"split_realtime_priority:={split}"]
+    p = procs.start(
+        [sys.executable, "-m", "pnmpc_ros.node", topo.CONTROLLER, "--ros-args", *(w for a in args for w in ("-p", a))],
+        env=ros_env(domain(4)),
+    )
+    said = "normal scheduler (split_realtime_priority 0)" if split == 0 else "SCHED_FIFO priority 70"
+    deadline = time.monotonic() + 60
+    while said not in p.stderr and "SCHED_FIFO refused" not in p.stderr:
+        assert p.poll() is None, p.stderr
+        assert time.monotonic() < deadline, p.stderr
+        time.sleep(0.1)
+    if "SCHED_FIFO refused" in p.stderr:
+        pytest.skip(f"SCHED_FIFO refused here: {p.stderr.strip().splitlines()[-1]}")
+    assert os.sched_getscheduler(p.popen.pid) == policy
+    assert os.sched_getparam(p.popen.pid).sched_priority == priority
+    assert p.interrupt() == 0, p.stderr

@@ -558,7 +558,7 @@ def test_an_intruders_valid_commands_are_refused_counted_under_its_name_and_chan
     reason = "unauthorised" if name == topo.CONTROLLER else f"unauthorised ({name})"
     # Counted in each node's last status in the bag (4 Hz), against the samples it had handled by
     # then (the loop runs on past --duration until the script stops it, and so does the intruder).
-    # Until a node's graph shows the intruder (asked at most once a second), its refusals are
+    # Until a node's graph shows the intruder (asked every 0.1 s while it names nobody), its refusals are
     # counted as plain "unauthorised": both are the intruder's.
     refused, handled = {}, {}
     prefix = f"rejected {topo.COMMAND.name} unauthorised"

@@ -87,3 +87,28 @@ def test_the_plant_waits_for_its_readers_by_name_and_is_given_no_empty_list() ->
     alone = build_parser().parse_args(["--nodes", topo.PLANT])
     assert "wait_for_readers" not in node_overrides(topo.PLANT, alone)
     assert not any(arg.endswith(":=") for arg in _node_command(topo.PLANT, alone))
+
+
+STUCK_TEARDOWN = """
+import threading
+import pnmpc_ros.start.script as script
+script.TEARDOWN_S = 1.0
+never = threading.Event()
+spinner = threading.Thread(target=never.wait, name="stuck-spinner", daemon=True)
+spinner.start()
+script._teardown(threading.Event(), spinner, None, None)  # joins a spinner that never ends
+print("returned")
+"""
+
+
+@pytest.mark.dds  # a Python subprocess that imports rclpy (no participant)
+def test_a_teardown_that_never_returns_ends_the_script_with_exit_1_and_every_threads_stack(procs) -> None:
+    """Twice in CI the start script hung for 300 s after its nodes had stopped. A spinner that
+    never ends stands for a call into rclpy that never returns: within TEARDOWN_S the process
+    exits 1 on its own, its stderr showing the stuck thread and where the main thread waits."""
+    p = procs.run([sys.executable, "-c", STUCK_TEARDOWN], timeout=60)
+    assert p.returncode == 1, p.stderr
+    assert "returned" not in p.stdout
+    assert "Timeout (0:00:01)!" in p.stderr, p.stderr
+    assert "in _teardown" in p.stderr, p.stderr  # the main thread, in spinner.join()
+    assert p.stderr.count("Thread 0x") >= 2, p.stderr  # every thread's stack, the spinner's too

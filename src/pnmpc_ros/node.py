@@ -33,6 +33,11 @@ os.environ.setdefault("MKL_NUM_THREADS", "1")
 os.environ.setdefault("MUJOCO_GL", "disable")
 
 
+#: A node's teardown (destroying it, rclpy's shutdown) takes a fraction of a second; past this,
+#: under the start script's 5 s grace, it dumps every thread's stack on stderr and exits 1.
+TEARDOWN_S = 4.0
+
+
 class StopRequest:
     """The SIGINT and SIGTERM handler. Until the node has something to clean up (before
     rclpy.init) a stop exits at once, with status 0; from then on it sets :attr:`event`, which
@@ -123,11 +128,16 @@ def main(argv: list[str] | None = None, stop: StopRequest | None = None) -> int:
         if rclpy.ok():  # a real failure; a callback cut short by Ctrl-C is not one
             raise
     finally:
+        # Bounded, with the stacks to show where: a node that hangs here is killed by the start
+        # script after its 5 s grace, with nothing on stderr to say in what.
+        with contextlib.suppress(ValueError, OSError):
+            faulthandler.dump_traceback_later(TEARDOWN_S, exit=True)
         if node is not None:
             node.destroy_node()
         # Orphaned meanwhile (the start script died while the node was stopping): leave at once.
         if rclpy.ok() and not orphaned():
             rclpy.try_shutdown()
+        faulthandler.cancel_dump_traceback_later()
     return 0
 
 

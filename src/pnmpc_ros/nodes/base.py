@@ -46,6 +46,7 @@ from .parameters import COMMON, SCHEMAS, Param, ParameterError
 
 TICK_S = 0.05  # a step also runs this often (wall clock) when nothing arrives
 REJECTION_LOG_PERIOD_S = 1.0  # a rejection reason is logged at most this often, per topic
+GRAPH_ASK_S = 1.0  # a refusal asks the graph who else publishes at most this often, per topic
 RESEND_S = 0.2  # lockstep: re-send the current sample if no answer came (a late joiner)
 HISTORY = 64  # stamped messages kept per topic
 MAX_AHEAD_SAMPLES = 50  # a message stamped further ahead of the newest handled sample is refused
@@ -412,7 +413,10 @@ class SuiteNode(Node):
         ctx: dict[str, Any] = {}
         self.params = declare_parameters(self, COMMON, ctx)
         self.mode: str = self.params["mode"]
-        self.priority: int = self.params["realtime_priority"]
+        split = self.params["servo"] and self.params["split_realtime_priority"] >= 0
+        #: The parameter that gives this run's priority, and its value.
+        self.priority_param = "split_realtime_priority" if split else "realtime_priority"
+        self.priority: int = self.params[self.priority_param]
         self.model = RobotModel.from_yaml(Path(self.params["robot_config"]))
         self.layout = self.model.layout
         self.ctl_settings: ControllerSettings = load_controller_settings(Path(self.params["controller_config"]))
@@ -450,10 +454,13 @@ class SuiteNode(Node):
 
     def _other_publishers(self, topic: topo.Topic) -> str:
         """:func:`~pnmpc_ros.wiring.authority.other_publishers` of ``topic`` from the graph, asked
-        again at most once a second (a flood of refusals must not become a flood of graph queries)."""
+        again at most once a second (a flood of refusals must not become a flood of graph queries).
+        An answer that names nobody is asked again after a tenth of that: a refused message came
+        from someone, so the graph has not caught up yet (the endpoint's node name comes later
+        than its samples, by a second and more on a loaded machine)."""
         at, names = self._publishers_seen.get(topic.name, (-math.inf, ""))
         now = time.monotonic()
-        if now - at >= 1.0:
+        if now - at >= (GRAPH_ASK_S if names else 0.1 * GRAPH_ASK_S):
             infos = self.get_publishers_info_by_topic(topic.name)
             names = other_publishers([i.node_name for i in infos], topic.publisher)
             self._publishers_seen[topic.name] = (now, names)
@@ -465,12 +472,16 @@ class SuiteNode(Node):
 
     def apply_realtime_priority(self) -> None:
         """Realtime mode: SCHED_FIFO for the whole node, or a warning and the normal scheduler."""
-        if self.mode != "realtime" or self.priority == 0:
+        if self.mode != "realtime":
+            return
+        if self.priority == 0:
+            self.get_logger().info(f"normal scheduler ({self.priority_param} 0)")
             return
         refused = set_fifo_priority(self.priority)
         if refused:
             self.get_logger().warning(
-                f"realtime_priority {self.priority}: SCHED_FIFO refused ({refused}); running on the normal scheduler"
+                f"{self.priority_param} {self.priority}: SCHED_FIFO refused ({refused}); "
+                "running on the normal scheduler"
             )
         else:
             self.get_logger().info(f"SCHED_FIFO priority {self.priority}")

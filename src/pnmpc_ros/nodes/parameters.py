@@ -174,6 +174,14 @@ COMMON: tuple[Param, ...] = (
         check=_int_range(0, 99),
     ),
     Param(
+        "split_realtime_priority",
+        int,
+        -1,
+        "split mode (servo): the node's SCHED_FIFO priority in place of realtime_priority (-1: realtime_priority; "
+        "0: the normal scheduler, as config/suite.yaml gives the planner's nodes, off the servo's critical path)",
+        check=_int_range(-1, 99),
+    ),
+    Param(
         "servo",
         bool,
         False,

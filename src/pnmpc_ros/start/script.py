@@ -57,6 +57,10 @@ DISCOVERY_S = 3.5
 #: Once one is seen, how much longer it looks for the others, to name them all.
 DISCOVERY_MORE_S = 0.5
 ON_FAULT = ("stop", "stay")
+#: rclpy's teardown in this script (the spinner's last round, the executor, the monitor, the
+#: context) takes well under a second. Twice a CI run hung there for 300 s after the nodes had
+#: stopped: past this the script dumps every thread's stack on stderr and exits 1, not never.
+TEARDOWN_S = 20.0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -607,12 +611,23 @@ def _run(
             except SuiteError as exc:  # the rest of the shutdown still runs
                 print(f"pnmpc start: error: {exc}", file=sys.stderr)
                 code = 1
-        stop_spinning.set()
-        spinner.join()
-        executor.shutdown()
-        monitor.destroy_node()
-        rclpy.try_shutdown()
+        _teardown(stop_spinning, spinner, executor, monitor)
     return code
+
+
+def _teardown(stop_spinning: threading.Event, spinner: threading.Thread, executor: object, monitor: Monitor) -> None:
+    """Stop the spinner, then release the executor, the monitor and rclpy, within TEARDOWN_S:
+    faulthandler's own thread, which needs no GIL, ends the process if a call into rclpy never returns."""
+    import rclpy
+
+    with contextlib.suppress(ValueError, OSError):  # a stderr with no file (a test's capture)
+        faulthandler.dump_traceback_later(TEARDOWN_S, exit=True)
+    stop_spinning.set()
+    spinner.join()
+    executor.shutdown()  # type: ignore[attr-defined]
+    monitor.destroy_node()
+    rclpy.try_shutdown()
+    faulthandler.cancel_dump_traceback_later()
 
 
 def _say_completeness(args: argparse.Namespace, reports: dict[str, tuple[int, dict[str, int]]]) -> None:
