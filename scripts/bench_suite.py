@@ -41,8 +41,12 @@ from pnmpc_ros.wiring import topology as topo
 
 
 def plant_diagnostics(domain: int, seconds: float, mode: str) -> subprocess.Popen[str]:
-    """Listen for a while in a separate process: the plant's last report, and the controller's
-    counters (fallbacks, bias_held, reference_short) from its newest diagnostics, prefixed ctl_."""
+    """Listen in a separate process for ``seconds`` from the plant's first report: its last
+    report, and the controller's counters (fallbacks, bias_held, reference_short) from its newest
+    diagnostics, prefixed ctl_. Started before the suite (it prints "listening"): a participant
+    that joins during the run stalls the plant's publish for ~333 ms on the first sample it
+    sends there (Fast DDS's shared-memory port check, eProsima/Fast-DDS#6535), which is then in
+    every figure; scripts/bench_joiners.py measures that on its own."""
     code = f"""
 import collections, json, time, pnmpc_ros, rclpy
 from diagnostic_msgs.msg import DiagnosticArray
@@ -59,6 +63,9 @@ diag = collections.deque(maxlen=5000)
 q = topo.DIAGNOSTICS.qos_for({mode!r})
 n.create_subscription(DiagnosticArray, topo.DIAGNOSTICS.name, lambda raw: diag.append(raw),
                       QoSProfile(depth=1000, reliability=q.reliability, durability=q.durability), raw=True)
+print("listening", flush=True)
+while not last:
+    rclpy.spin_once(n, timeout_sec=0.1)
 t0 = time.monotonic()
 while time.monotonic() - t0 < {seconds}:
     rclpy.spin_once(n, timeout_sec=0.1)
@@ -96,6 +103,10 @@ MAX_AHEAD_S = 0.1
 #: tick or two old still applies its first, finest block (with config/controller.yaml's 1, 3, 6
 #: samples a one-tick-old plan applies block 1: offline, 0.0089 mm RMS against 0.0051 mm).
 SPLIT_BLOCKS_S = (0.004, 0.004, 0.012)
+#: Split mode's solve deadline: the first block. At one tick (1 ms at 1 kHz) the planner, on the
+#: normal scheduler beside the plant, fell back to F_s on 147-171 solves in 20 s and tracked to
+#: 0.033-1.07 mm RMS; at 4 ms on 0-2, and to 0.0037-0.026 mm (docs/performance.md, 2026-12-24).
+SPLIT_DEADLINE_S = SPLIT_BLOCKS_S[0]
 
 
 #: Split mode's planner side: off the critical path, which is the plant's servo.
@@ -119,6 +130,9 @@ def run(
     if servo:
         ctl["blocking"] = [round(b / sample_time) for b in SPLIT_BLOCKS_S]
         ctl["horizon"] = sum(ctl["blocking"])
+        # The servo plays a late plan from the tick it takes it: a solve past one tick is still
+        # worth more than F_s alone, up to its first block (SPLIT_DEADLINE_S).
+        ctl["deadline_s"] = SPLIT_DEADLINE_S
     ctl_path = tmp / f"controller_{'split_' if servo else ''}{int(1 / sample_time)}.yaml"
     ctl_path.write_text(yaml.safe_dump(ctl))
     params = yaml.safe_load((cfg / "suite.yaml").read_text())
@@ -151,14 +165,18 @@ def run(
         str(params_path),
         *(["--servo"] if servo else []),
     ]
+    listener = plant_diagnostics(domain, seconds, mode)
+    assert listener.stdout is not None
+    if "listening" not in listener.stdout.readline():
+        raise SystemExit("the diagnostics listener did not start")
     suite = subprocess.Popen(start, stdout=subprocess.PIPE, text=True)
     assert suite.stdout is not None
     t0 = time.monotonic()
     while "nodes up" not in suite.stdout.readline():
         if suite.poll() is not None or time.monotonic() - t0 > 90:
+            listener.kill()
             raise SystemExit("the suite did not come up")
     wall0 = time.monotonic()
-    listener = plant_diagnostics(domain, seconds, mode)
     time.sleep(min(2.0, seconds / 4))  # CPU over the middle of the run, once the loop is going
     cpu0, c0 = node_cpu_seconds(suite.pid), time.monotonic()
     time.sleep(seconds / 2)
@@ -213,10 +231,11 @@ def main() -> int:
     print(f"machine: {describe()}; load average {os.getloadavg()[0]:.2f}", flush=True)
     print(
         "| mode | rate | samples | latency median (ms) | p99 (ms) | p99.9 (ms) | max (ms) | missed samples | miss rate "
-        "| overruns | bias held | no reference | fallbacks | sim s per wall s | tracking RMS (mm, t >= 2 s) "
+        "| overruns | overrun events | longest overrun (ms, at sim time) | bias held | no reference | fallbacks "
+        "| sim s per wall s | tracking RMS (mm, t >= 2 s) "
         "| settling (s) |"
     )
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     split_rows: list[str] = []
     with tempfile.TemporaryDirectory() as tmpd:
         tmp = Path(tmpd)
@@ -253,7 +272,9 @@ def main() -> int:
                 f"| {kind} | {rate} | {steps} | {float(d.get('latency_median_ms', 0)):.3f} "
                 f"| {float(d.get('latency_p99_ms', 0)):.3f} | {float(d.get('latency_p999_ms', 0)):.3f} "
                 f"| {float(d.get('latency_max_ms', 0)):.3f} | {late if rt else '-'} | {miss if rt else '-'} "
-                f"| {d.get('overruns', '-') if rt else '-'} | {d.get('ctl_bias_held', '-')} "
+                f"| {d.get('overruns', '-') if rt else '-'} | {d.get('overrun_events', '-') if rt else '-'} "
+                f"| {float(d.get('longest_overrun_ms', 0)):.1f} at {float(d.get('longest_overrun_at_s', -1)):.2f} s "
+                f"| {d.get('ctl_bias_held', '-')} "
                 f"| {d.get('ctl_reference_short', '-')} | {d.get('ctl_fallbacks', '-')} | {sim_per_wall:.3f} "
                 f"| {f'{1e3 * rms:.4f}' if rms >= 0 else '-'} | {f'{settle:.3f}' if settle >= 0 else 'not settled'} |",
                 flush=True,

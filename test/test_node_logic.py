@@ -20,6 +20,7 @@ from plant_sim.plant import Plant, load_plant_settings
 from pnmpc_core.controller import ControllerSettings, load_controller_settings
 from pnmpc_core.model import RobotModel, initial_task_pose
 from pnmpc_core.reference import make_reference
+from pnmpc_core.servo import Servo
 from pnmpc_ros.nodes.base import RESEND_S
 from pnmpc_ros.nodes.kinematics import KinematicsLogic
 from pnmpc_ros.nodes.parameters import CONTROLLER, ParameterError, weights_and_gains
@@ -160,7 +161,15 @@ def test_plant_in_lockstep_advances_only_on_the_command_for_its_current_sample(m
     plant.on_command(_command(model, 0))
     assert plant.k == 1
     assert pubs.stamps(topo.JOINT_STATES) == [0, TS_NS]
-    assert plant.counts == {"received": 3, "rejected": 2, "late": 0, "steps": 1, "overruns": 0, "safe_entries": 0}
+    assert plant.counts == {
+        "received": 3,
+        "rejected": 2,
+        "late": 0,
+        "steps": 1,
+        "overruns": 0,
+        "overrun_events": 0,
+        "safe_entries": 0,
+    }
 
 
 def test_plant_in_lockstep_resends_its_sample_when_nobody_answers(model: RobotModel) -> None:
@@ -174,6 +183,60 @@ def test_plant_in_lockstep_resends_its_sample_when_nobody_answers(model: RobotMo
     plant.step()  # a late joiner may have missed it
     assert pubs.stamps(topo.JOINT_STATES) == [0, 0]
     assert plant.k == 0
+
+
+class StallingPublishers(FakePublishers):
+    """The plant's first message, whatever its topic, takes ``stall_s`` of the (fake) wall clock
+    to send, as Fast DDS opening the readers' shared-memory ports (one per reader process, for
+    every topic) does (eProsima/Fast-DDS#6535)."""
+
+    def __init__(self, clock: FakeClock, stall_s: float) -> None:
+        super().__init__()
+        self.clock, self.stall_s = clock, stall_s
+        self.opened = False
+
+    def __call__(self, topic: topo.Topic) -> FakePublisher:
+        inner = super().__call__(topic)
+        outer = self
+
+        class Stalling:
+            def publish(self, msg: Any) -> None:
+                if not outer.opened:
+                    outer.opened = True
+                    outer.clock.t += outer.stall_s
+                inner.publish(msg)
+
+        return Stalling()  # type: ignore[return-value]
+
+
+@pytest.mark.parametrize("servo", [False, True])
+def test_in_realtime_a_clock_before_sample_0_takes_the_first_sends_stall_off_the_tick_grid(
+    model: RobotModel, servo: bool
+) -> None:
+    """The plant's first message to the readers goes out before sample 0, on /clock (every node
+    reads it), and the tick grid starts after it: a first send that stalls 0.33 s is no overrun."""
+    clock = FakeClock()
+    pubs = StallingPublishers(clock, 0.33)
+    settings = load_controller_settings(CONFIG / "controller.yaml")
+    reference = make_reference(settings.reference, model.layout, initial_task_pose(model))
+    plant = PlantLogic(
+        model.layout,
+        _plant(model),
+        TS,
+        "realtime",
+        PlantLoopSettings(),
+        pubs,
+        now=clock,
+        servo=Servo(model, settings, reference) if servo else None,
+    )
+    plant.poll()
+    assert len(pubs.sent[topo.CLOCK_TOPIC.name]) == 2  # the warm-up, then sample 0's
+    assert pubs.stamps(topo.JOINT_STATES) == [0]
+    for _ in range(5):
+        clock.t += TS
+        plant.poll()
+    assert plant.counts["overruns"] == 0, plant.longest_overrun_ms
+    assert plant.k == 5 + servo  # split mode integrates the next sample at the tick
 
 
 def test_plant_in_realtime_holds_the_last_command_when_the_next_is_late(model: RobotModel) -> None:
@@ -197,7 +260,12 @@ def test_plant_in_realtime_holds_the_last_command_when_the_next_is_late(model: R
     clock.t += 3.5 * TS  # the plant fell behind: two whole ticks missed, skipped and counted
     plant.poll()
     assert plant.counts["overruns"] == 2
+    assert plant.counts["overrun_events"] == 1  # one late tick skipped both
+    assert plant.longest_overrun_ms == pytest.approx(2.5 * TS * 1e3)
     assert plant.k == 3
+    clock.t += 1.2 * TS  # 0.7 of a tick late: none skipped, no event
+    plant.poll()
+    assert (plant.counts["overruns"], plant.counts["overrun_events"]) == (2, 1)
 
 
 # ---- process model, kinematics, controller ----------------------------------------------------------

@@ -249,7 +249,19 @@ class PlantLogic(SampleLogic):
         self._sent_wall: OrderedDict[int, float] = OrderedDict()  # sample stamp -> wall time it went out
         self.latencies_ms: deque[float] = deque(maxlen=100_000)
         self.k = 0  # sample index
-        self.counts = {"received": 0, "rejected": 0, "late": 0, "steps": 0, "overruns": 0, "safe_entries": 0}
+        # overruns: ticks skipped; overrun_events: the late ticks that skipped them (one stall of
+        # 50 ms is one event of 50 overruns at 1 kHz, a loop too slow for its rate many events of 1)
+        self.counts = {
+            "received": 0,
+            "rejected": 0,
+            "late": 0,
+            "steps": 0,
+            "overruns": 0,
+            "overrun_events": 0,
+            "safe_entries": 0,
+        }
+        self.longest_overrun_ms = 0.0  # how late the latest tick came, beyond its own period
+        self.longest_overrun_at_s = -1.0  # at which sample (sim time)
         self.last_reject = ""
         self.tau = np.zeros(layout.n_v)  # the last valid command
         self.used_ns = -1  # the stamp of the last valid command taken
@@ -448,9 +460,22 @@ class PlantLogic(SampleLogic):
         """Publish the first sample once the readers asked for are there."""
         if self._sent_at < 0:
             if self.ready():
+                self._warm_up()
                 self._publish_sample(self.now())
             return False
         return True
+
+    def _warm_up(self) -> None:
+        """Realtime, before sample 0: one /clock at t = 0 to every reader there, and the tick grid
+        anchored anew after it. Fast DDS opens a reader's shared-memory port at the first message
+        sent there, and that can wait 330-334 ms inside publish (its port check,
+        eProsima/Fast-DDS#6535): at sample 0 that stalled the loop's first tick (182 ms measured
+        at 1 kHz). Every node reads /clock (use_sim_time), so this one message opens them all
+        before the loop starts; a reader that joins later still costs a stall."""
+        if self.mode != "realtime":
+            return
+        self.p_clock.publish(m.clock_cdr(0))
+        self._next_tick = self.now() + self.Ts  # the grid from here: nothing was due before sample 0
 
     def _resend_final(self) -> None:
         """Keep showing the final sample, so that a late joiner (the start script's monitor)
@@ -522,7 +547,12 @@ class PlantLogic(SampleLogic):
         if self._next_tick == 0.0:
             self._next_tick = now
         missed = int((now - self._next_tick) // self.Ts)  # whole ticks gone by: the plant fell behind
-        self.counts["overruns"] += missed
+        if missed:
+            self.counts["overruns"] += missed
+            self.counts["overrun_events"] += 1
+            if 1e3 * (now - self._next_tick) > self.longest_overrun_ms:
+                self.longest_overrun_ms = 1e3 * (now - self._next_tick)
+                self.longest_overrun_at_s = self.ns * 1e-9
         self._next_tick += (missed + 1) * self.Ts  # on the grid; missed ticks are skipped, not caught up
         self._tick(now)
 
@@ -559,6 +589,7 @@ class PlantLogic(SampleLogic):
         if self._sent_at < 0:
             if not self.ready():
                 return
+            self._warm_up()
             self._publish_sample(tick)  # sample 0
         elif self._ahead:
             self._ahead = False
@@ -626,6 +657,8 @@ class PlantLogic(SampleLogic):
         lat = np.asarray(self.latencies_ms) if self.latencies_ms else np.zeros(1)
         vals = [
             *self.counts.items(),
+            ("longest_overrun_ms", self.longest_overrun_ms),
+            ("longest_overrun_at_s", self.longest_overrun_at_s),
             ("last_rejection", self.last_reject),
             ("t", self.ns * 1e-9),
             ("latency_median_ms", float(np.median(lat))),
