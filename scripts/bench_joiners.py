@@ -1,0 +1,99 @@
+#!/usr/bin/env python3
+"""What a ROS 2 tool that joins a running suite costs the plant's loop.
+
+Usage: python scripts/bench_joiners.py [--runs 3] [--joins 4] [--mode split] [--domain-id 200]
+
+Each run starts ``pnmpc start --mode realtime [--servo]`` with the shipped configs (500 Hz), then, one
+after the other, ``--joins`` tool processes that subscribe to /joint_states and /diagnostics for
+2 s each (what ``ros2 topic echo`` does), then reads the plant's own figures from
+/plant/diagnostics: ticks it skipped (overruns), the late ticks that skipped them (events) and
+the longest (the listener that reads them joins before the suite). Fast DDS opens a reader's
+shared-memory port at the first message a writer sends there, inside publish(), and that can
+wait 330-334 ms (its port check, eProsima/Fast-DDS#6535): when it does, the plant's tick waits.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+
+from bench_machine import describe
+from bench_suite import plant_diagnostics
+from pnmpc_ros.ros_env import ensure_ros_environment
+
+TOOL = """
+import time, pnmpc_ros, rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from sensor_msgs.msg import JointState
+rclpy.init(); n = rclpy.create_node("joiner_{i}")
+n.create_subscription(JointState, "/joint_states", lambda m: None, 10)
+n.create_subscription(DiagnosticArray, "/diagnostics", lambda m: None, 10)
+t0 = time.monotonic()
+while time.monotonic() - t0 < 2.0:
+    rclpy.spin_once(n, timeout_sec=0.1)
+"""
+DOMAIN_MAX = 232  # Fast DDS: a higher domain's ports do not fit in 16 bits
+FIGURES = ("steps", "overruns", "overrun_events", "longest_overrun_ms", "longest_overrun_at_s")
+
+
+def one_run(domain: int, mode: str, joins: int) -> dict[str, float]:
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    cmd = [sys.executable, "-m", "pnmpc_ros.start", "--mode", "realtime", "--duration", "0"]
+    cmd += ["--domain-id", str(domain), "--localhost-only", "--quiet", *(["--servo"] if mode == "split" else [])]
+    # The listener joins first, so that only the tools join during the run.
+    listener = plant_diagnostics(domain, 3.0 + joins * 2.5, "realtime")
+    assert listener.stdout is not None
+    if "listening" not in listener.stdout.readline():
+        raise SystemExit("the diagnostics listener did not start")
+    suite = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, text=True)
+    assert suite.stdout is not None
+    try:
+        t0 = time.monotonic()
+        while "nodes up" not in suite.stdout.readline():
+            if suite.poll() is not None or time.monotonic() - t0 > 90:
+                raise SystemExit("the suite did not come up")
+        time.sleep(1.0)
+        for i in range(joins):
+            subprocess.run([sys.executable, "-c", TOOL.format(i=i)], env=env, timeout=60, check=True)
+            time.sleep(0.5)
+        out, _ = listener.communicate(timeout=60)
+        d = json.loads(out.strip().splitlines()[-1])
+        return {k: float(d.get(k, "nan")) for k in FIGURES}
+    finally:
+        listener.kill()
+        suite.send_signal(2)
+        suite.wait(timeout=60)
+
+
+def main() -> int:
+    ensure_ros_environment()
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=3)
+    ap.add_argument("--joins", type=int, default=4, help="tool processes that join each run, one after the other")
+    ap.add_argument("--mode", choices=("split", "realtime"), default="split")
+    ap.add_argument("--domain-id", type=int, default=200, help="the first run's; each run takes the next")
+    args = ap.parse_args()
+    if args.runs < 1 or args.joins < 0:
+        ap.error("--runs must be >= 1 and --joins >= 0")
+    if not 0 <= args.domain_id <= DOMAIN_MAX - args.runs + 1:
+        ap.error(f"--domain-id: the runs take {args.runs} domains from it, and Fast DDS's go up to {DOMAIN_MAX}")
+    print(f"machine: {describe()}; load average {os.getloadavg()[0]:.2f}", flush=True)
+    print(f"{args.mode} at 500 Hz, {args.joins} tools join each run")
+    print("| run | ticks | overruns | overrun events | longest overrun (ms) | at sim time (s) |")
+    print("|---|---|---|---|---|---|")
+    for r in range(args.runs):
+        f = one_run(args.domain_id + r, args.mode, args.joins)
+        print(
+            f"| {r + 1} | {f['steps']:.0f} | {f['overruns']:.0f} | {f['overrun_events']:.0f} "
+            f"| {f['longest_overrun_ms']:.1f} | {f['longest_overrun_at_s']:.2f} |",
+            flush=True,
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
