@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 
 import numpy as np
@@ -245,3 +246,22 @@ def test_shipped_controller_config_loads_and_reference_starts_at_papers_offset(m
     np.testing.assert_allclose(ref.sample(t)[2], num_a, atol=1e-5)
     hold = HoldReference(model.layout, ws.mu)
     assert np.all(hold.sample(np.array([1.0]))[1] == 0.0)
+
+
+def test_the_bias_filter_keeps_its_time_constant_when_only_some_samples_bring_a_bias(model: RobotModel) -> None:
+    """The suite's controller in realtime answers some samples on a held bias (no y_m in yet):
+    a bias sample then stands for every sample since the last one, and the estimate follows a
+    step of the true bias as fast as when every sample brings its own."""
+    every, half = _controller(model), _controller(model)
+    n, Ts = every.n, every.Ts
+    tau = every.settings.bias.filter_time_constant_s
+    d = np.zeros(2 * n)
+    d[n:] = 1e-3 * Ts  # an acceleration bias of 1e-3 on every task coordinate
+    steps = round(2 * tau / Ts)
+    for k in range(steps + 1):
+        every.update_bias(d, k * Ts)
+        if k % 2 == 0:
+            half.update_bias(d, k * Ts)
+    exact = 1e-3 * (1.0 - math.exp(-steps * Ts / tau))  # the continuous first-order response
+    assert every.a_b[0] == pytest.approx(exact, rel=0.1)
+    assert half.a_b[0] == pytest.approx(every.a_b[0], rel=0.05)  # one weight per bias sample: 23 % low

@@ -252,6 +252,7 @@ class PnmpcController:
         self.T_blk = _sqrtm_spd(self.Lambda0)
         self.Winv_metric = np.linalg.inv(self.Lambda0)
         self.a_b = np.zeros(n)
+        self._bias_t: float | None = None  # the time of the last bias sample folded in
         starts = np.concatenate([[0], np.cumsum(self.blocks)[:-1]])
         self.limit_nodes = np.arange(self.Np) if settings.limit_nodes == "all" else starts
         self.n_limit_rows = len(self.limit_nodes) * lay.n_v
@@ -353,16 +354,29 @@ class PnmpcController:
 
     # ---- the sample -------------------------------------------------------------------------
 
-    def update_bias(self, d: np.ndarray | None) -> None:
-        """Fold one bias sample d = y - y_m (2 n_task) into the acceleration-bias estimate."""
+    def update_bias(self, d: np.ndarray | None, t: float | None = None) -> None:
+        """Fold one bias sample d = y - y_m (2 n_task), of the sample at time ``t``, into the
+        acceleration-bias estimate.
+
+        The low-pass weighs a sample by the time it stands for: the samples since the last one
+        folded (one, when every sample brings its d). A loop that answers only some samples (the
+        suite in realtime, on a held bias) would otherwise filter over a longer time constant than
+        the one set, as many samples longer as it skips.
+        """
         b = self.settings.bias
         if d is None or not b.enabled:
             return
         d = np.asarray(d, dtype=float)
         if d.shape != (2 * self.n,) or not np.isfinite(d).all():
             raise PnmpcError(f"bias d must be {2 * self.n} finite values, got shape {d.shape}")
+        samples = 1
+        if t is not None:
+            if self._bias_t is not None:
+                samples = max(1, round((t - self._bias_t) / self.Ts))
+            self._bias_t = t
         sample = d[self.n :] / self.Ts
-        alpha = self.Ts / (b.filter_time_constant_s + self.Ts)
+        dt = samples * self.Ts
+        alpha = dt / (b.filter_time_constant_s + dt)
         self.a_b += alpha * (sample - self.a_b)
 
     def step(
@@ -384,7 +398,7 @@ class PnmpcController:
                 raise PnmpcError(f"model output y_m must be {2 * n} finite values, got shape {y_m.shape}")
             d = bias(self.model, np.concatenate([td.mu, td.mudot]), y_m)
         self.last_bias_sample = d
-        self.update_bias(d)
+        self.update_bias(d, t)
         times = t + self._node_offsets
         mu_r, mud_r, mudd_r = self.reference.sample(times)
         e = task_error(lay, td.mu, mu_r[0])

@@ -471,7 +471,8 @@ class PlantLogic(SampleLogic):
         sent there, and that can wait 330-334 ms inside publish (its port check,
         eProsima/Fast-DDS#6535): at sample 0 that stalled the loop's first tick (182 ms measured
         at 1 kHz). Every node reads /clock (use_sim_time), so this one message opens them all
-        before the loop starts; a reader that joins later still costs a stall."""
+        before the loop starts. A reader that joins later, or reads no /clock (a tool on the
+        diagnostics only), can still cost a stall (docs/performance.md, 2026-12-24)."""
         if self.mode != "realtime":
             return
         self.p_clock.publish(m.clock_cdr(0))
