@@ -117,7 +117,11 @@ def _kill_all(procs: Procs, proc) -> None:
 
 
 def test_a_killed_campaign_resumes_runs_only_the_missing_rows_and_equals_an_uninterrupted_one(procs, tmp_path) -> None:
-    spec = write_yaml(tmp_path / "spec.yaml", {**SPEC, "runs": 8, "controllers": ["passivity"], "seed": 11})
+    # 2 s runs: the table writes a part every 2 s, and on a fast machine eight 0.5 s runs were
+    # all done (one part of 8 rows) before the first part appeared for the kill to follow.
+    spec = write_yaml(
+        tmp_path / "spec.yaml", {**SPEC, "runs": 8, "controllers": ["passivity"], "seed": 11, "duration_s": 2.0}
+    )
     out = tmp_path / "killed"
     first = procs.start([PNMPC, "campaign", str(spec), "--out", str(out), "--workers", "1"])
     deadline = time.monotonic() + 300
