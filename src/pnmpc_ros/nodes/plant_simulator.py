@@ -454,6 +454,8 @@ class PlantLogic(SampleLogic):
             self.done = True
             message = f"reached t = {self.settings.duration_s} s after {self.k} samples"
             self.log.info(message)
+            if self.servo is None:  # the run's figures at its end (split mode: after the servo's status)
+                self.housekeeping()  # a run shorter than HOUSEKEEPING_S of wall time had none
         return True
 
     def _started(self) -> bool:
