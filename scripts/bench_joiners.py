@@ -22,7 +22,7 @@ import sys
 import time
 
 from bench_machine import describe
-from bench_suite import plant_diagnostics
+from bench_suite import plant_diagnostics, wait_until_up
 from pnmpc_ros.ros_env import ensure_ros_environment
 
 TOOL = """
@@ -46,16 +46,9 @@ def one_run(domain: int, mode: str, joins: int) -> dict[str, float]:
     cmd += ["--domain-id", str(domain), "--localhost-only", "--quiet", *(["--servo"] if mode == "split" else [])]
     # The listener joins first, so that only the tools join during the run.
     listener = plant_diagnostics(domain, 3.0 + joins * 2.5, "realtime")
-    assert listener.stdout is not None
-    if "listening" not in listener.stdout.readline():
-        raise SystemExit("the diagnostics listener did not start")
     suite = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, text=True)
-    assert suite.stdout is not None
     try:
-        t0 = time.monotonic()
-        while "nodes up" not in suite.stdout.readline():
-            if suite.poll() is not None or time.monotonic() - t0 > 90:
-                raise SystemExit("the suite did not come up")
+        wait_until_up(suite, listener)
         time.sleep(1.0)
         for i in range(joins):
             subprocess.run([sys.executable, "-c", TOOL.format(i=i)], env=env, timeout=60, check=True)

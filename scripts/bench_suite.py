@@ -43,7 +43,7 @@ from pnmpc_ros.wiring import topology as topo
 def plant_diagnostics(domain: int, seconds: float, mode: str) -> subprocess.Popen[str]:
     """Listen in a separate process for ``seconds`` from the plant's first report: its last
     report, and the controller's counters (fallbacks, bias_held, reference_short) from its newest
-    diagnostics, prefixed ctl_. Started before the suite (it prints "listening"): a participant
+    diagnostics, prefixed ctl_. Returned once it listens, to be started before the suite: a participant
     that joins during the run stalls the plant's publish for ~333 ms on the first sample it
     sends there (Fast DDS's shared-memory port check, eProsima/Fast-DDS#6535), which is then in
     every figure; scripts/bench_joiners.py measures that on its own."""
@@ -80,7 +80,22 @@ for raw in reversed(diag):
 print(json.dumps(last))
 """
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    return subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE, text=True)
+    listener = subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE, text=True)
+    assert listener.stdout is not None
+    if "listening" not in listener.stdout.readline():
+        listener.kill()
+        raise SystemExit("the diagnostics listener did not start")
+    return listener
+
+
+def wait_until_up(suite: subprocess.Popen[str], listener: subprocess.Popen[str]) -> None:
+    """Until the start script says "nodes up" (SystemExit, the listener killed, if it ends or 90 s pass)."""
+    assert suite.stdout is not None
+    t0 = time.monotonic()
+    while "nodes up" not in suite.stdout.readline():
+        if suite.poll() is not None or time.monotonic() - t0 > 90:
+            listener.kill()
+            raise SystemExit("the suite did not come up")
 
 
 def node_cpu_seconds(start_pid: int) -> dict[str, float]:
@@ -166,16 +181,8 @@ def run(
         *(["--servo"] if servo else []),
     ]
     listener = plant_diagnostics(domain, seconds, mode)
-    assert listener.stdout is not None
-    if "listening" not in listener.stdout.readline():
-        raise SystemExit("the diagnostics listener did not start")
     suite = subprocess.Popen(start, stdout=subprocess.PIPE, text=True)
-    assert suite.stdout is not None
-    t0 = time.monotonic()
-    while "nodes up" not in suite.stdout.readline():
-        if suite.poll() is not None or time.monotonic() - t0 > 90:
-            listener.kill()
-            raise SystemExit("the suite did not come up")
+    wait_until_up(suite, listener)
     wall0 = time.monotonic()
     time.sleep(min(2.0, seconds / 4))  # CPU over the middle of the run, once the loop is going
     cpu0, c0 = node_cpu_seconds(suite.pid), time.monotonic()

@@ -553,9 +553,9 @@ class PlantLogic(SampleLogic):
         if missed:
             self.counts["overruns"] += missed
             self.counts["overrun_events"] += 1
-            if 1e3 * (now - self._next_tick) > self.longest_overrun_ms:
-                self.longest_overrun_ms = 1e3 * (now - self._next_tick)
-                self.longest_overrun_at_s = self.ns * 1e-9
+            late_ms = 1e3 * (now - self._next_tick)
+            if late_ms > self.longest_overrun_ms:
+                self.longest_overrun_ms, self.longest_overrun_at_s = late_ms, self.ns * 1e-9
         self._next_tick += (missed + 1) * self.Ts  # on the grid; missed ticks are skipped, not caught up
         self._tick(now)
 
