@@ -187,11 +187,17 @@ def test_bad_messages_over_dds_change_nothing_in_lockstep(tmp_path, procs, fuzz_
     refused = _refused(stderr)
     print(f"fuzz publisher: {published.strip()}; refusals logged: {refused}")
     assert any(k.startswith(topo.CONTROLLER) for k in refused), refused
+    # The recording is the start script's own reader, which the flood can leave whole samples
+    # behind: the writers keep 100, and a starved reader, or one waiting for a lost packet to be
+    # sent again, falls that far behind (CI: 27 samples of 2028). The loop loses none. So the runs
+    # are compared at every sample both recordings hold, and the recording says what it lost.
+    missing = json.loads((fuzzed / "metrics.json").read_text())["missing_samples"]
+    print(f"fuzzed run: {missing} samples missing from its recording")
     with np.load(clean / "trajectory.npz") as a, np.load(fuzzed / "trajectory.npz") as b:
-        n = min(len(a["t"]), len(b["t"]))
-        assert n >= 500, n  # a second of the run, at least, to compare
-        assert np.array_equal(a["t"][:n], b["t"][:n])
-        err = float(np.max(np.abs(a["ee_position"][:n] - b["ee_position"][:n])))
+        assert len(a["t"]) == 2001, len(a["t"])  # the clean run, 4 s, whole
+        common, ia, ib = np.intersect1d(a["t"], b["t"], assume_unique=True, return_indices=True)
+        assert len(common) >= 500, len(common)  # a second of the run, at least, to compare
+        err = float(np.max(np.abs(a["ee_position"][ia] - b["ee_position"][ib])))
         assert np.all(np.isfinite(b["q"]))
         assert np.all(np.isfinite(b["tau"]))
     assert err <= 1e-9, err

@@ -33,7 +33,7 @@ from pnmpc_ros.start.monitor import HUNG_AFTER_S, Liveness, plausible_stamp
 from pnmpc_ros.start.script import main
 from pnmpc_ros.wiring import messages as m
 from pnmpc_ros.wiring import topology as topo
-from pnmpc_ros.wiring.run_arrays import run_arrays, run_topics
+from pnmpc_ros.wiring.run_arrays import missing_samples, run_arrays, run_topics
 
 pytestmark = pytest.mark.faults
 
@@ -282,6 +282,14 @@ def test_run_arrays_skip_messages_they_cannot_use_and_count_the_samples_left_inc
     assert incomplete == 2
     np.testing.assert_allclose(arrays["tau"], 0.0)
     assert arrays["solve_time_s"][1] == pytest.approx(1e-4)
+
+
+def test_samples_a_recording_lost_whole_are_counted_from_the_gaps_in_its_grid() -> None:
+    t = np.arange(2001) * 2_000_000 * 1e-9  # 4 s at 500 Hz, stamps as the recording makes them
+    assert missing_samples(t) == 0
+    gappy = np.delete(t, [*range(700, 727), 1500])  # a stretch of 27 lost, and one more
+    assert missing_samples(gappy) == 28
+    assert missing_samples(t[:2]) == 0  # too short to have a grid
 
 
 # ---- liveness over DDS: hung and dead nodes -----------------------------------------------------

@@ -163,7 +163,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
     from plant_sim.scenario.outputs import write_run
 
     from ..argtypes import prepare_out
-    from ..wiring.run_arrays import run_arrays
+    from ..wiring.run_arrays import missing_samples, run_arrays
 
     reader = BagReader(Path(args.bag))  # before the output folder: a bad bag leaves nothing behind
     model = RobotModel.from_yaml(args.config)
@@ -190,12 +190,15 @@ def cmd_plot(args: argparse.Namespace) -> int:
         tracked_arm=args.arm,
         source=f"pnmpc plot {args.bag}",
         incomplete_samples=incomplete,
+        missing_samples=missing_samples(arrays["t"]),
         bag_complete=reader.summary.complete,
     )
     m = write_run(out, model, arrays, metrics, f"{controller} over DDS, from bag {Path(args.bag).name}")
+    missing = m["missing_samples"]
     print(
         f"wrote {out}: robot.urdf, trajectory.npz, metrics.json and figures ({m['samples']} samples"
-        f"{f', {incomplete} incomplete left out' if incomplete else ''})"
+        f"{f', {incomplete} incomplete left out' if incomplete else ''}"
+        f"{f', {missing} missing' if missing else ''})"
     )
     if m.get("rms_position_error_m") is not None:
         print(f"RMS error {1e3 * m['rms_position_error_m']:.4f} mm over t >= 2 s, settling {m['settling_time_s']} s")

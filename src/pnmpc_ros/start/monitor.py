@@ -35,7 +35,7 @@ from ..errors import SuiteError
 from ..wiring import messages as m
 from ..wiring import topology as topo
 from ..wiring.authority import CommandAuthority
-from ..wiring.run_arrays import run_arrays, run_topics
+from ..wiring.run_arrays import missing_samples, run_arrays, run_topics
 
 #: A node is hung (or, on another host, lost) when its status has been silent this long beyond
 #: its period: 2 s of silence in all. (The issue asked for 1 s; at the default 500 Hz, beyond this
@@ -512,5 +512,10 @@ class Monitor(Node):
                 "stamp); nothing written"
             )
         metrics = scenario_metrics(arrays, controller=controller)
-        metrics.update(tracked_arm=self.arm, source="pnmpc start (recorded over DDS)", incomplete_samples=incomplete)
+        metrics.update(
+            tracked_arm=self.arm,
+            source="pnmpc start (recorded over DDS)",
+            incomplete_samples=incomplete,
+            missing_samples=missing_samples(arrays["t"]),
+        )
         return write_run(out, self.model, arrays, metrics, f"{controller} over DDS (pnmpc start)")

@@ -605,7 +605,7 @@ def _run(
                 metrics = monitor.write(out, monitor.variant or variant or "pnmpc")
                 print(
                     f"wrote {out}: trajectory.npz, metrics.json and figures ({metrics['samples']} samples, "
-                    f"{metrics['incomplete_samples']} incomplete)",
+                    f"{metrics['incomplete_samples']} incomplete, {metrics['missing_samples']} missing)",
                     flush=True,
                 )
             except SuiteError as exc:  # the rest of the shutdown still runs

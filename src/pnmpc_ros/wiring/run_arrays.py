@@ -35,6 +35,16 @@ def run_topics(arm: str) -> dict[str, topo.Topic]:
 UNUSABLE = (m.MessageError, ValueError, TypeError, IndexError, KeyError, AttributeError, OverflowError)
 
 
+def missing_samples(t: np.ndarray) -> int:
+    """Samples absent between the first and the last of ``t`` (s), on the grid of its most common
+    spacing: those a reader lost whole (a flood of messages, a starved process), which no
+    incomplete count can name, since none of their messages came."""
+    if len(t) < 3:
+        return 0
+    step = float(np.median(np.diff(t)))
+    return round(float(t[-1] - t[0]) / step) + 1 - len(t)
+
+
 def _by_stamp(seq: list[Any]) -> dict[int, list[Any]]:
     """Every message of one topic, by its header stamp, in the order they came."""
     out: dict[int, list[Any]] = {}

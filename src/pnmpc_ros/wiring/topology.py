@@ -26,9 +26,10 @@ LATEST = _keep_last(1, ReliabilityPolicy.BEST_EFFORT, DurabilityPolicy.VOLATILE)
 LATCHED = _keep_last(1, ReliabilityPolicy.RELIABLE, DurabilityPolicy.TRANSIENT_LOCAL)
 #: /clock as rclpy's time source expects it.
 CLOCK = _keep_last(1, ReliabilityPolicy.BEST_EFFORT, DurabilityPolicy.VOLATILE)
-#: Realtime mode's heartbeats: a reliable reader holds back every message after a lost one until
-#: the writer's next heartbeat repairs the gap (up to seconds), and a heartbeat that late is a
-#: false alarm. Lost, the next comes a period later.
+#: The nodes' heartbeats, in both modes: a reliable reader holds back every message after a lost
+#: one until the writer's next heartbeat repairs the gap (up to seconds), and a heartbeat that
+#: late is a false alarm ("node hung" of a working node, under a flood of messages in lockstep
+#: too: test_dds_faults). Lost, the next comes a period later.
 HEARTBEAT = _keep_last(10, ReliabilityPolicy.BEST_EFFORT, DurabilityPolicy.VOLATILE)
 
 
@@ -192,10 +193,9 @@ NODE_STATUS = Topic(
     "diagnostic_msgs/msg/DiagnosticArray",
     EVERY_NODE,
     "4 Hz (wall), per node",
-    RELIABLE,
+    HEARTBEAT,
     "per node: how many messages it has published on each of its topics (as of `sent_at_ns`, the wall clock), "
     "and refused on each (per reason)",
-    realtime_qos=HEARTBEAT,
 )
 #: The node status key of the wall time (ns since the epoch, the clock DDS stamps messages with)
 #: that its publication counts are as of: a bag's messages compare against it.
