@@ -198,6 +198,7 @@ def test_bad_messages_over_dds_change_nothing_in_lockstep(tmp_path, procs, fuzz_
         common, ia, ib = np.intersect1d(a["t"], b["t"], assume_unique=True, return_indices=True)
         assert len(common) >= 500, len(common)  # a second of the run, at least, to compare
         err = float(np.max(np.abs(a["ee_position"][ia] - b["ee_position"][ib])))
+        assert np.array_equal(a["tau"][ia], b["tau"][ib])  # every applied torque the controller's
         assert np.all(np.isfinite(b["q"]))
         assert np.all(np.isfinite(b["tau"]))
     assert err <= 1e-9, err

@@ -73,3 +73,33 @@ def test_topics_doc_matches_the_topology() -> None:
 
     doc = Path(__file__).resolve().parents[1] / "docs" / "topics.md"
     assert doc.read_text() == render(), "regenerate: python -m pnmpc_ros.wiring.docs topics > docs/topics.md"
+
+
+@pytest.mark.dds
+def test_every_process_of_ours_gets_the_suites_fast_dds_profile_unless_it_names_one_of_its_own(
+    procs: Procs, tmp_path
+) -> None:
+    """The profile shortens Fast DDS's discovery announcements to 0.5 s (scripts/bench_discovery.py):
+    Fast DDS loads it without a complaint, and a user's own profile file is left to them."""
+    import xml.etree.ElementTree as ET
+
+    from pnmpc_ros.ros_env import FASTDDS_PROFILE, PROFILE_VARIABLES
+
+    ns = {"f": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
+    period = ET.parse(FASTDDS_PROFILE).find(".//f:participant//f:leaseAnnouncement", ns)
+    assert period is not None
+    assert (period.findtext("f:sec", namespaces=ns), period.findtext("f:nanosec", namespaces=ns)) == ("0", "500000000")
+    own = tmp_path / "mine.xml"
+    own.write_text(FASTDDS_PROFILE.read_text().replace("pnmpc_participant", "users_own"))
+    env = {k: v for k, v in os.environ.items() if k not in PROFILE_VARIABLES}
+    env.update(ROS_DOMAIN_ID=str(domain(18)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    code = (
+        "import os, pnmpc_ros, rclpy\n"
+        f"print(os.environ[{PROFILE_VARIABLES[0]!r}])\n"
+        "rclpy.init(); n = rclpy.create_node('profile_probe'); n.destroy_node(); rclpy.shutdown()\n"
+    )
+    for extra, expected in (({}, FASTDDS_PROFILE), ({PROFILE_VARIABLES[0]: str(own)}, own)):
+        r = procs.run([sys.executable, "-c", code], env={**env, **extra}, cwd=tmp_path, timeout=120)
+        assert r.returncode == 0, r.stderr
+        assert Path(r.stdout.split()[0]) == expected
+        assert "XMLPARSER" not in r.stderr, r.stderr
