@@ -186,13 +186,13 @@ def test_plant_in_lockstep_resends_its_sample_when_nobody_answers(model: RobotMo
 
 
 class StallingPublishers(FakePublishers):
-    """The plant's first message, whatever its topic, takes ``stall_s`` of the (fake) wall clock
-    to send, as Fast DDS opening the readers' shared-memory ports (one per reader process, for
-    every topic) does (eProsima/Fast-DDS#6535)."""
+    """The plant's first message on ``topic`` (None: whatever its topic) takes ``stall_s`` of the
+    (fake) wall clock to send, as Fast DDS opening a reader's shared-memory port does
+    (eProsima/Fast-DDS#6535): the first message to a reader process, on any of its topics."""
 
-    def __init__(self, clock: FakeClock, stall_s: float) -> None:
+    def __init__(self, clock: FakeClock, stall_s: float, topic: str | None = None) -> None:
         super().__init__()
-        self.clock, self.stall_s = clock, stall_s
+        self.clock, self.stall_s, self.topic = clock, stall_s, topic
         self.opened = False
 
     def __call__(self, topic: topo.Topic) -> FakePublisher:
@@ -201,7 +201,7 @@ class StallingPublishers(FakePublishers):
 
         class Stalling:
             def publish(self, msg: Any) -> None:
-                if not outer.opened:
+                if not outer.opened and outer.topic in (None, topic.name):
                     outer.opened = True
                     outer.clock.t += outer.stall_s
                 inner.publish(msg)
@@ -210,13 +210,16 @@ class StallingPublishers(FakePublishers):
 
 
 @pytest.mark.parametrize("servo", [False, True])
-def test_in_realtime_a_clock_before_sample_0_takes_the_first_sends_stall_off_the_tick_grid(
-    model: RobotModel, servo: bool
+@pytest.mark.parametrize("stalls", [None, topo.JOINT_STATES.name], ids=["first send", "sample 0 /joint_states"])
+def test_in_realtime_a_stall_in_the_first_sends_up_to_sample_0_is_off_the_tick_grid(
+    model: RobotModel, servo: bool, stalls: str | None
 ) -> None:
     """The plant's first message to the readers goes out before sample 0, on /clock (every node
-    reads it), and the tick grid starts after it: a first send that stalls 0.33 s is no overrun."""
+    reads it), and the tick grid starts once sample 0 is out: a first send that stalls 0.33 s,
+    the warm-up's or sample 0's own (a reader whose /clock reader was not matched yet), is no
+    overrun."""
     clock = FakeClock()
-    pubs = StallingPublishers(clock, 0.33)
+    pubs = StallingPublishers(clock, 0.33, stalls)
     settings = load_controller_settings(CONFIG / "controller.yaml")
     reference = make_reference(settings.reference, model.layout, initial_task_pose(model))
     plant = PlantLogic(

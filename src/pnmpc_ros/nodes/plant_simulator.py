@@ -464,21 +464,27 @@ class PlantLogic(SampleLogic):
             if self.ready():
                 self._warm_up()
                 self._publish_sample(self.now())
+                self._anchor_grid()
             return False
         return True
 
     def _warm_up(self) -> None:
-        """Realtime, before sample 0: one /clock at t = 0 to every reader there, and the tick grid
-        anchored anew after it. Fast DDS opens a reader's shared-memory port at the first message
-        sent there, and that can wait 330-334 ms inside publish (its port check,
-        eProsima/Fast-DDS#6535): at sample 0 that stalled the loop's first tick (182 ms measured
-        at 1 kHz). Every node reads /clock (use_sim_time), so this one message opens them all
-        before the loop starts. A reader that joins later, or reads no /clock (a tool on the
-        diagnostics only), can still cost a stall (docs/performance.md, 2026-12-24)."""
+        """Realtime, before sample 0: one /clock at t = 0 to every reader there. Fast DDS opens a
+        reader's shared-memory port at the first message sent there, and that can wait 330-334 ms
+        inside publish (its port check, eProsima/Fast-DDS#6535): at sample 0 that stalled the
+        loop's first tick (182 ms measured at 1 kHz). Every node reads /clock (use_sim_time), so
+        this one message opens the ports of those whose /clock reader is matched already; sample
+        0 itself opens the rest, and the tick grid starts after it (:meth:`_anchor_grid`). A
+        reader that joins later can still cost a stall (docs/performance.md, 2026-12-24)."""
         if self.mode != "realtime":
             return
         self.p_clock.publish(m.clock_cdr(0))
-        self._next_tick = self.now() + self.Ts  # the grid from here: nothing was due before sample 0
+
+    def _anchor_grid(self) -> None:
+        """Realtime, once sample 0 is out: the tick grid from here. Nothing was due before sample
+        0, so the ports its messages opened, and any wait in that, cost no tick."""
+        if self.mode == "realtime":
+            self._next_tick = self.now() + self.Ts
 
     def _resend_final(self) -> None:
         """Keep showing the final sample, so that a late joiner (the start script's monitor)
@@ -594,6 +600,7 @@ class PlantLogic(SampleLogic):
                 return
             self._warm_up()
             self._publish_sample(tick)  # sample 0
+            self._anchor_grid()
         elif self._ahead:
             self._ahead = False
             self._publish_sample(tick, self._ahead_msgs)
