@@ -743,3 +743,24 @@ def test_replay_refuses_a_rate_or_clock_out_of_bounds_naming_the_option(procs: P
         p = results[args]
         assert p.returncode == 0, (args, p.stderr)
         assert "published 1 messages" in p.stdout, (args, p.stdout)
+
+
+def test_a_damaged_chunk_data_length_that_points_at_a_later_record_skips_only_that_chunk(tmp_path) -> None:
+    """The data length of chunk 0 is damaged so that it ends where chunk 2 starts: a record starts
+    there, and zstd decompresses the frame and leaves the bytes after it. The record length is
+    sound (a record starts where it ends too), so it is believed: chunk 0 is skipped with its
+    messages counted lost, and chunk 1 is read, not jumped over in silence (CI, 2026-12-24: a run's
+    short first chunk)."""
+    from pnmpc_ros.bag.scan import scan
+
+    path = _mcap_file(_bag(tmp_path / "b"))
+    lay = _layout(path)
+    c0, c2 = lay.chunks[0], lay.chunks[2]
+    data = bytearray(path.read_bytes())
+    struct.pack_into("<Q", data, c0.data_offset - 8, c2.offset - c0.data_offset)
+    path.write_bytes(data)
+    s = scan(path)
+    lost = sum(sum(d.lost.values()) for d in s.damage if d.lost)
+    assert all(d.lost is not None for d in s.damage), s.damage
+    assert lost == c0.messages, s.damage
+    assert sum(s.counts.values()) + lost == lay.messages

@@ -522,7 +522,13 @@ class _Walk:
             parsed = parse_chunk(self.buf[pos + RECORD_HEAD : end])
         except Bad as exc:
             inner = self._inner_end(pos)
-            if inner is not None and inner != end and inner <= limit and self._plausible_end(inner):
+            # Only its record length is damaged when that length leads nowhere and the chunk's
+            # own fields lead to a record. When both lead to one, the record length is believed:
+            # a damaged data length can point at a later record by chance, and zstd decompresses
+            # the frame and leaves the bytes after it, so the chunk would check out and the walk
+            # jump over the records between in silence.
+            sound_end = end <= limit and self._plausible_end(end)
+            if inner is not None and inner != end and inner <= limit and not sound_end and self._plausible_end(inner):
                 try:  # only its length field is damaged: the chunk itself may still check out
                     parsed = parse_chunk(self.buf[pos + RECORD_HEAD : inner])
                 except Bad:
