@@ -24,6 +24,7 @@ import time
 from pathlib import Path
 
 from bench_machine import describe
+from pnmpc_ros.argtypes import DOMAIN_MAX
 from pnmpc_ros.ros_env import FASTDDS_PROFILE, PROFILE_VARIABLES, ensure_ros_environment
 
 RUNNING = """
@@ -53,7 +54,6 @@ DEFAULTS = """<?xml version="1.0" encoding="UTF-8" ?>
 <participant profile_name="defaults" is_default_profile="true"><rtps/></participant>
 </profiles></dds>
 """
-DOMAIN_MAX = 232  # Fast DDS: a higher domain's ports do not fit in 16 bits
 
 
 def one_trial(domain: int, profile: Path) -> tuple[float, float]:

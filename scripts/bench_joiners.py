@@ -23,6 +23,7 @@ import time
 
 from bench_machine import describe
 from bench_suite import plant_diagnostics, wait_until_up
+from pnmpc_ros.argtypes import DOMAIN_MAX
 from pnmpc_ros.ros_env import ensure_ros_environment
 
 TOOL = """
@@ -36,7 +37,6 @@ t0 = time.monotonic()
 while time.monotonic() - t0 < 2.0:
     rclpy.spin_once(n, timeout_sec=0.1)
 """
-DOMAIN_MAX = 232  # Fast DDS: a higher domain's ports do not fit in 16 bits
 FIGURES = ("steps", "overruns", "overrun_events", "longest_overrun_ms", "longest_overrun_at_s")
 
 

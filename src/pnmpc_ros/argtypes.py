@@ -38,10 +38,14 @@ positive_int = number(int, 1, strict=False, message="must be >= 1")
 seed = number(int, 0, strict=False, message="must be >= 0")
 
 
+#: The highest ROS domain id Fast DDS takes: a higher domain's ports do not fit in 16 bits.
+DOMAIN_MAX = 232
+
+
 def domain_id(text: str) -> int:
-    x = number(int, 0, strict=False, message="must be 0..232")(text)
-    if x > 232:
-        raise argparse.ArgumentTypeError(f"must be 0..232, got {text!r}")
+    x = number(int, 0, strict=False, message=f"must be 0..{DOMAIN_MAX}")(text)
+    if x > DOMAIN_MAX:
+        raise argparse.ArgumentTypeError(f"must be 0..{DOMAIN_MAX}, got {text!r}")
     return int(x)
 
 

@@ -462,27 +462,22 @@ class PlantLogic(SampleLogic):
         """Publish the first sample once the readers asked for are there."""
         if self._sent_at < 0:
             if self.ready():
-                self._warm_up()
-                self._publish_sample(self.now())
-                self._anchor_grid()
+                self._send_sample_0(self.now())
             return False
         return True
 
-    def _warm_up(self) -> None:
-        """Realtime, before sample 0: one /clock at t = 0 to every reader there. Fast DDS opens a
-        reader's shared-memory port at the first message sent there, and that can wait 330-334 ms
-        inside publish (its port check, eProsima/Fast-DDS#6535): at sample 0 that stalled the
-        loop's first tick (182 ms measured at 1 kHz). Every node reads /clock (use_sim_time), so
-        this one message opens the ports of those whose /clock reader is matched already; sample
-        0 itself opens the rest, and the tick grid starts after it (:meth:`_anchor_grid`). A
-        reader that joins later can still cost a stall (docs/performance.md, 2026-12-24)."""
-        if self.mode != "realtime":
-            return
-        self.p_clock.publish(m.clock_cdr(0))
-
-    def _anchor_grid(self) -> None:
-        """Realtime, once sample 0 is out: the tick grid from here. Nothing was due before sample
-        0, so the ports its messages opened, and any wait in that, cost no tick."""
+    def _send_sample_0(self, at: float) -> None:
+        """Sample 0, with a warm-up before it in realtime: one /clock at t = 0 to every reader there,
+        and the tick grid from when sample 0 is out. Fast DDS opens a reader's shared-memory port
+        at the first message sent there, and that can wait 330-334 ms inside publish (its port
+        check, eProsima/Fast-DDS#6535): at sample 0 that stalled the loop's first tick (182 ms
+        measured at 1 kHz). Every node reads /clock (use_sim_time), so the warm-up opens the ports
+        of those whose /clock reader is matched already, and sample 0 itself the rest; nothing was
+        due before it, so no wait in either costs a tick. A reader that joins later can still
+        cost a stall (docs/performance.md, 2026-12-24)."""
+        if self.mode == "realtime":
+            self.p_clock.publish(m.clock_cdr(0))
+        self._publish_sample(at)
         if self.mode == "realtime":
             self._next_tick = self.now() + self.Ts
 
@@ -598,9 +593,7 @@ class PlantLogic(SampleLogic):
         if self._sent_at < 0:
             if not self.ready():
                 return
-            self._warm_up()
-            self._publish_sample(tick)  # sample 0
-            self._anchor_grid()
+            self._send_sample_0(tick)
         elif self._ahead:
             self._ahead = False
             self._publish_sample(tick, self._ahead_msgs)
