@@ -103,3 +103,61 @@ def test_every_process_of_ours_gets_the_suites_fast_dds_profile_unless_it_names_
         assert r.returncode == 0, r.stderr
         assert Path(r.stdout.split()[0]) == expected
         assert "XMLPARSER" not in r.stderr, r.stderr
+
+
+#: Two processes of ours, each publishing and reading one topic until it has heard the other;
+#: each prints the Fast DDS shared-memory ports it has mapped (its own listening ports, and the
+#: ports of those it sends to).
+_PORT_PROBE = """
+import sys, time
+import pnmpc_ros, rclpy
+from std_msgs.msg import String
+me = sys.argv[1]
+rclpy.init(); n = rclpy.create_node('port_probe_' + me)
+heard = set()
+n.create_subscription(String, 'port_probe', lambda m: heard.add(m.data), 10)
+p = n.create_publisher(String, 'port_probe', 10)
+deadline = time.monotonic() + 60
+while time.monotonic() < deadline and len(heard) < 2:
+    p.publish(String(data=me)); rclpy.spin_once(n, timeout_sec=0.05)
+for _ in range(20):  # the other may still be waiting for a message of ours
+    p.publish(String(data=me)); rclpy.spin_once(n, timeout_sec=0.05)
+ports = sorted({l.split()[-1] for l in open('/proc/self/maps') if '/fastrtps_port' in l})
+print(' '.join(sorted(heard)), '|', ' '.join(ports))
+n.destroy_node(); rclpy.shutdown()
+"""
+
+
+@pytest.mark.dds
+def test_user_data_between_processes_of_ours_goes_over_udp_so_no_shared_memory_port_is_opened(
+    procs: Procs, tmp_path
+) -> None:
+    """Opening a shared-memory port, Fast DDS can sleep 333 ms in its port check holding the
+    participant's send lock, which froze the plant's publishes (docs/performance.md, "User data
+    over UDP"). With the suite's profile two of our processes hear each other with no such port
+    mapped; with the same profile less its UDP locator list (Fast DDS's default transports, the
+    control) they map several."""
+    from pnmpc_ros.ros_env import FASTDDS_PROFILE, PROFILE_VARIABLES
+
+    text = FASTDDS_PROFILE.read_text()
+    start, end = text.index("<defaultUnicastLocatorList>"), text.index("</defaultUnicastLocatorList>")
+    control = tmp_path / "shared_memory.xml"
+    control.write_text(text[:start] + text[end + len("</defaultUnicastLocatorList>") :])
+    env = {k: v for k, v in os.environ.items() if k not in PROFILE_VARIABLES}
+    env.update(ROS_DOMAIN_ID=str(domain(18)), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    mapped = {}
+    for name, extra in (("suite", {}), ("control", {PROFILE_VARIABLES[0]: str(control)})):
+        pair = [
+            procs.start([sys.executable, "-c", _PORT_PROBE, who], env={**env, **extra}, cwd=tmp_path) for who in "ab"
+        ]
+        outs = []
+        for p in pair:
+            p.wait(120)
+            assert p.returncode == 0, p.stderr
+            assert "XMLPARSER" not in p.stderr, p.stderr
+            heard, ports = p.stdout.strip().split("|")
+            assert heard.split() == ["a", "b"], f"{name}: {p.stdout}"
+            outs.append(ports.split())
+        mapped[name] = outs
+    assert mapped["suite"] == [[], []], mapped["suite"]
+    assert all(len(ports) >= 2 for ports in mapped["control"]), mapped["control"]

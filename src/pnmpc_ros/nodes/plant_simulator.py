@@ -468,13 +468,11 @@ class PlantLogic(SampleLogic):
 
     def _send_sample_0(self, at: float) -> None:
         """Sample 0, with a warm-up before it in realtime: one /clock at t = 0 to every reader there,
-        and the tick grid from when sample 0 is out. Fast DDS opens a reader's shared-memory port
-        at the first message sent there, and that can wait 330-334 ms inside publish (its port
-        check, eProsima/Fast-DDS#6535): at sample 0 that stalled the loop's first tick (182 ms
-        measured at 1 kHz). Every node reads /clock (use_sim_time), so the warm-up opens the ports
-        of those whose /clock reader is matched already, and sample 0 itself the rest; nothing was
-        due before it, so no wait in either costs a tick. A reader that joins later can still
-        cost a stall (docs/performance.md, 2026-12-24)."""
+        and the tick grid from when sample 0 is out. Whatever the first sends to a reader cost
+        then (a first shared-memory port opened waits up to 333 ms in Fast DDS's port check,
+        eProsima/Fast-DDS#6535) costs no tick. The suite's Fast DDS profile sends user data over
+        UDP, which opens no such port; this still guards a user's own profile that keeps shared
+        memory (docs/performance.md, "User data over UDP")."""
         if self.mode == "realtime":
             self.p_clock.publish(m.clock_cdr(0))
         self._publish_sample(at)
