@@ -36,6 +36,7 @@ import yaml
 
 from bench_machine import describe
 from pnmpc_core.description import default_config_dir
+from pnmpc_ros.argtypes import DOMAIN_MAX
 from pnmpc_ros.ros_env import ensure_ros_environment
 from pnmpc_ros.wiring import topology as topo
 
@@ -212,6 +213,23 @@ def run(
     return diag
 
 
+def parse_runs(text: str) -> list[tuple[str, float]] | str:
+    """``mode:rate_hz,...`` as (mode, sample time); what is wrong with it, if anything."""
+    runs = []
+    for item in text.split(","):
+        kind, _, rate = item.strip().partition(":")
+        if kind not in ("lockstep", "realtime", "split"):
+            return f"{item!r}: the mode is lockstep, realtime or split"
+        try:
+            hz = float(rate)
+        except ValueError:
+            return f"{item!r}: no rate in Hz after the colon (e.g. {kind}:500)"
+        if not 0 < hz <= 10_000:
+            return f"{item!r}: the rate must be in (0, 10000] Hz"
+        runs.append((kind, 1.0 / hz))
+    return runs
+
+
 def main() -> int:
     ensure_ros_environment()  # for the child processes, which inherit it
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -235,6 +253,13 @@ def main() -> int:
         help="comma-separated mode:rate_hz pairs; mode lockstep, realtime or split (realtime with --servo)",
     )
     args = ap.parse_args()
+    runs = parse_runs(args.runs)
+    if isinstance(runs, str):
+        ap.error(f"--runs: {runs}")
+    if args.seconds <= 0:
+        ap.error(f"--seconds must be > 0, not {args.seconds:g}")
+    if not 0 <= args.domain_id <= DOMAIN_MAX - len(runs) + 1:
+        ap.error(f"--domain-id: the runs take {len(runs)} domains from it, and Fast DDS's go up to {DOMAIN_MAX}")
     print(f"machine: {describe()}; load average {os.getloadavg()[0]:.2f}", flush=True)
     print(
         "| mode | rate | samples | latency median (ms) | p99 (ms) | p99.9 (ms) | max (ms) | missed samples | miss rate "
@@ -247,7 +272,6 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmpd:
         tmp = Path(tmpd)
         cpu_tables: list[tuple[str, dict[str, float]]] = []
-        runs = [(r.split(":")[0], 1.0 / float(r.split(":")[1])) for r in args.runs.split(",")]
         for i, (kind, Ts) in enumerate(runs):
             servo = kind == "split"
             mode = "realtime" if servo else kind
