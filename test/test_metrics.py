@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from plant_sim.scenario.metrics import BINDING_REL, passivity_binding, scenario_metrics
+from plant_sim.scenario.metrics import BINDING_REL, describe_settling, passivity_binding, scenario_metrics
 
 
 def _arrays(n: int = 6) -> dict[str, np.ndarray]:
@@ -80,3 +80,8 @@ def test_a_run_without_joint_rates_has_no_peak_joint_rate() -> None:
     a = _arrays()
     del a["v"]
     assert "peak_joint_rate_rad_s" not in scenario_metrics(a, controller="x")
+
+
+def test_a_settling_time_is_reported_to_the_millisecond_and_a_run_that_never_settles_says_so() -> None:
+    assert describe_settling(0.44000000000000034) == "settling 0.440 s"
+    assert describe_settling(None) == "not settled"

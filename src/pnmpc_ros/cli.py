@@ -17,6 +17,7 @@ from plant_sim.errors import PlantError
 from plant_sim.plant import SCALE_MAX, SEED_MAX, PlantSettings, load_plant_settings
 from plant_sim.scenario.closed_loop import CONTROLLERS, run_scenario
 from plant_sim.scenario.figures import comparison_figure
+from plant_sim.scenario.metrics import describe_settling
 from plant_sim.scenario.outputs import write_run
 from pnmpc_core.controller import (
     DEADLINE_MAX_S,
@@ -121,7 +122,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if m["rms_position_error_m"] is not None:
         print(
             f"{args.controller}: RMS error {1e3 * m['rms_position_error_m']:.4f} mm over t >= 2 s, "
-            f"settling {m['settling_time_s']} s, fallbacks {m['fallback_samples']}"
+            f"{describe_settling(m['settling_time_s'])}, fallbacks {m['fallback_samples']}"
         )
     return 0
 

@@ -13,6 +13,11 @@ STEADY_FROM_S = 2.0
 SETTLED_BELOW_M = 1e-3
 
 
+def describe_settling(settling_time_s: float | None) -> str:
+    """A settling time for a one-line report: milliseconds' precision, or that it never settled."""
+    return "not settled" if settling_time_s is None else f"settling {settling_time_s:.3f} s"
+
+
 def settling_time(t: np.ndarray, err: np.ndarray, threshold: float = SETTLED_BELOW_M) -> float | None:
     """The first time after which err stays below threshold (None if it never settles)."""
     above = np.nonzero(err >= threshold)[0]

@@ -159,7 +159,7 @@ def decode_run(reader: BagReader, arm: str, decode: Decoder) -> dict[str, list]:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from plant_sim.scenario.metrics import scenario_metrics
+    from plant_sim.scenario.metrics import describe_settling, scenario_metrics
     from plant_sim.scenario.outputs import write_run
 
     from ..argtypes import prepare_out
@@ -201,7 +201,8 @@ def cmd_plot(args: argparse.Namespace) -> int:
         f"{f', {missing} missing' if missing else ''})"
     )
     if m.get("rms_position_error_m") is not None:
-        print(f"RMS error {1e3 * m['rms_position_error_m']:.4f} mm over t >= 2 s, settling {m['settling_time_s']} s")
+        rms = 1e3 * m["rms_position_error_m"]
+        print(f"RMS error {rms:.4f} mm over t >= 2 s, {describe_settling(m['settling_time_s'])}")
     if decode.skipped:
         print(f"pnmpc plot: warning: {decode.summary()}; the figures are made without them", file=sys.stderr)
     return 1 if reader.summary.damaged or decode.skipped else 0
