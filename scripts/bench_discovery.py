@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 
 from bench_machine import describe
-from pnmpc_ros.argtypes import DOMAIN_MAX
+from pnmpc_ros.argtypes import domain_block_error
 from pnmpc_ros.ros_env import FASTDDS_PROFILE, PROFILE_VARIABLES, ensure_ros_environment
 
 RUNNING = """
@@ -83,8 +83,8 @@ def main() -> int:
     args = ap.parse_args()
     if args.trials < 1:
         ap.error("--trials must be >= 1")
-    if not 0 <= args.domain_id <= DOMAIN_MAX - 2 * args.trials + 1:
-        ap.error(f"--domain-id: the trials take {2 * args.trials} domains from it; Fast DDS's go up to {DOMAIN_MAX}")
+    if wrong := domain_block_error(args.domain_id, 2 * args.trials, "the trials"):
+        ap.error(wrong)
     print(f"machine: {describe()}; load average {os.getloadavg()[0]:.2f}", flush=True)
     with tempfile.TemporaryDirectory() as tmp:
         defaults = Path(tmp) / "defaults.xml"

@@ -27,9 +27,10 @@ import tempfile
 import time
 from pathlib import Path
 
+from bench_discovery import DEFAULTS
 from bench_machine import describe
 from bench_suite import plant_diagnostics, wait_until_up
-from pnmpc_ros.argtypes import DOMAIN_MAX
+from pnmpc_ros.argtypes import domain_block_error
 from pnmpc_ros.ros_env import PROFILE_VARIABLES, ensure_ros_environment
 
 TOOL = """
@@ -44,12 +45,6 @@ while time.monotonic() - t0 < 2.0:
     rclpy.spin_once(n, timeout_sec=0.1)
 """
 FIGURES = ("steps", "overruns", "overrun_events", "longest_overrun_ms", "longest_overrun_at_s")
-#: Fast DDS's own defaults, for --stock-tools: a participant profile that changes nothing.
-STOCK_PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
-<dds xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"><profiles>
-<participant profile_name="stock" is_default_profile="true"><rtps/></participant>
-</profiles></dds>
-"""
 
 
 def one_run(domain: int, mode: str, joins: int, tool_profile: Path | None) -> dict[str, float]:
@@ -90,8 +85,8 @@ def main() -> int:
     args = ap.parse_args()
     if args.runs < 1 or args.joins < 0:
         ap.error("--runs must be >= 1 and --joins >= 0")
-    if not 0 <= args.domain_id <= DOMAIN_MAX - args.runs + 1:
-        ap.error(f"--domain-id: the runs take {args.runs} domains from it, and Fast DDS's go up to {DOMAIN_MAX}")
+    if wrong := domain_block_error(args.domain_id, args.runs, "the runs"):
+        ap.error(wrong)
     print(f"machine: {describe()}; load average {os.getloadavg()[0]:.2f}", flush=True)
     kind = "stock (Fast DDS defaults, shared memory)" if args.stock_tools else "ours (the suite's profile, UDP)"
     print(f"{args.mode} at 500 Hz, {args.joins} tools join each run; the tools' Fast DDS profile: {kind}")
@@ -99,7 +94,7 @@ def main() -> int:
     print("|---|---|---|---|---|---|")
     with tempfile.TemporaryDirectory() as tmp:
         stock = Path(tmp) / "stock.xml"
-        stock.write_text(STOCK_PROFILE)
+        stock.write_text(DEFAULTS)  # Fast DDS's own defaults, as a stock tool has them
         for r in range(args.runs):
             f = one_run(args.domain_id + r, args.mode, args.joins, stock if args.stock_tools else None)
             print(

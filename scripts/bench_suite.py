@@ -36,7 +36,7 @@ import yaml
 
 from bench_machine import describe
 from pnmpc_core.description import default_config_dir
-from pnmpc_ros.argtypes import DOMAIN_MAX
+from pnmpc_ros.argtypes import domain_block_error
 from pnmpc_ros.ros_env import ensure_ros_environment
 from pnmpc_ros.wiring import topology as topo
 
@@ -258,8 +258,8 @@ def main() -> int:
         ap.error(f"--runs: {runs}")
     if args.seconds <= 0:
         ap.error(f"--seconds must be > 0, not {args.seconds:g}")
-    if not 0 <= args.domain_id <= DOMAIN_MAX - len(runs) + 1:
-        ap.error(f"--domain-id: the runs take {len(runs)} domains from it, and Fast DDS's go up to {DOMAIN_MAX}")
+    if wrong := domain_block_error(args.domain_id, len(runs), "the runs"):
+        ap.error(wrong)
     print(f"machine: {describe()}; load average {os.getloadavg()[0]:.2f}", flush=True)
     print(
         "| mode | rate | samples | latency median (ms) | p99 (ms) | p99.9 (ms) | max (ms) | missed samples | miss rate "

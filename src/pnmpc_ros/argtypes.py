@@ -49,6 +49,14 @@ def domain_id(text: str) -> int:
     return int(x)
 
 
+def domain_block_error(first: int, count: int, what: str) -> str:
+    """What is wrong with ``--domain-id first`` when ``what`` (a benchmark's runs) takes ``count``
+    domains from it, one after the other; '' if they all are Fast DDS domains."""
+    if 0 <= first <= DOMAIN_MAX - count + 1:
+        return ""
+    return f"--domain-id: {what} take {count} domains from it, and Fast DDS's go up to {DOMAIN_MAX}"
+
+
 def add_dds_options(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--domain-id", type=domain_id, default=None, help="ROS_DOMAIN_ID (default: the environment's)")
     ap.add_argument("--localhost-only", action="store_true", help="limit DDS discovery to this machine")
