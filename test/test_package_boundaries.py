@@ -105,23 +105,31 @@ def test_every_process_of_ours_gets_the_suites_fast_dds_profile_unless_it_names_
         assert "XMLPARSER" not in r.stderr, r.stderr
 
 
-#: Two processes of ours, each publishing and reading one topic until it has heard the other;
-#: each prints the Fast DDS shared-memory ports it has mapped (its own listening ports, and the
-#: ports of those it sends to).
+#: Two processes of ours, each publishing and reading one topic until each has heard the other and
+#: knows the other has heard it; each prints the Fast DDS shared-memory ports it has mapped (its own
+#: listening ports, and the ports of those it sends to).
 _PORT_PROBE = """
 import sys, time
 import pnmpc_ros, rclpy
 from std_msgs.msg import String
 me = sys.argv[1]
 rclpy.init(); n = rclpy.create_node('port_probe_' + me)
-heard = set()
-n.create_subscription(String, 'port_probe', lambda m: heard.add(m.data), 10)
+heard = {}  # who -> whether it has heard both of us
+n.create_subscription(String, 'port_probe', lambda m: heard.__setitem__(*m.data.split()), 10)
 p = n.create_publisher(String, 'port_probe', 10)
-deadline = time.monotonic() + 60
-while time.monotonic() < deadline and len(heard) < 2:
-    p.publish(String(data=me)); rclpy.spin_once(n, timeout_sec=0.05)
-for _ in range(20):  # the other may still be waiting for a message of ours
-    p.publish(String(data=me)); rclpy.spin_once(n, timeout_sec=0.05)
+say = lambda: p.publish(String(data=me + (' 1' if len(heard) == 2 else ' 0')))
+def run(until, done=lambda: False):
+    # Paced: spin_once returns at once while a message waits, so an unpaced loop floods its
+    # own reader's history (depth 10) with its own messages and pushes the other's out.
+    next_say = 0.0
+    while time.monotonic() < until and not done():
+        if time.monotonic() >= next_say:
+            say(); next_say = time.monotonic() + 0.05
+        rclpy.spin_once(n, timeout_sec=0.01)
+# Two phases, so that neither leaves before the other has heard it: run until both have
+# heard both, then say so a while longer for the other's sake.
+run(time.monotonic() + 60, lambda: len(heard) == 2 and all(v == '1' for v in heard.values()))
+run(time.monotonic() + 1.0)
 ports = sorted({l.split()[-1] for l in open('/proc/self/maps') if '/fastrtps_port' in l})
 print(' '.join(sorted(heard)), '|', ' '.join(ports))
 n.destroy_node(); rclpy.shutdown()
