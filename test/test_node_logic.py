@@ -392,6 +392,48 @@ def test_controller_in_realtime_holds_the_bias_or_skips_a_sample_it_cannot_answe
     assert ctl.reference_short == 1
 
 
+def test_controller_in_realtime_takes_a_model_output_that_came_after_its_sample_as_the_bias_sample(
+    model, settings
+) -> None:
+    """In split mode at 1 kHz y_m(k) mostly comes after the controller took state k; refused as
+    stale, it left the bias held for up to 0.7 s and the track was lost (docs/performance.md)."""
+    from pnmpc_core.process_model import ProcessModel
+
+    pubs = FakePublishers()
+    ctl = _controller(model, settings, "realtime", pubs)
+    h = {t.name: hh for t, hh in ctl.handlers()}
+    stamps = [k * TS_NS for k in range(5)]
+    states, window = _controller_inputs(model, settings, stamps)
+    h[topo.REFERENCE_TOPIC.name](window)
+
+    def answer(k: int) -> None:
+        h[topo.JOINT_STATES.name](states[stamps[k]][0])
+        h[topo.BASE_ODOM.name](states[stamps[k]][1])
+
+    for k in (0, 1, 2):
+        answer(k)
+    assert ctl.bias_held == 3
+    assert ctl.bias_late == 0
+    n = model.layout.n_task
+    y = ProcessModel(model, TS).output(*model.initial_state())
+    delta = np.linspace(0.001, 0.002, n)  # the model's velocity error over the sample
+    late = m.task_vector_msg(model.layout, stamps[1], y[:n], y[n:] - delta)
+    h[topo.MODEL_OUTPUT.name](late)  # y_m(1), after sample 2 was answered
+    assert ctl.rejections.total == 0
+    answer(3)
+    assert ctl.bias_late == 1
+    assert ctl.bias_held == 3
+    assert ctl.controller.bias_time_s == pytest.approx(stamps[1] * 1e-9)
+    tau_f = settings.bias.filter_time_constant_s
+    np.testing.assert_allclose(ctl.controller.a_b, TS / (tau_f + TS) * delta / TS, rtol=1e-9, atol=1e-12)
+    a_b = ctl.controller.a_b.copy()
+    h[topo.MODEL_OUTPUT.name](m.task_vector_msg(model.layout, stamps[0], y[:n], y[n:] + delta))
+    answer(4)  # y_m(0) is older than the bias sample already taken: the bias is held
+    assert ctl.bias_late == 1
+    assert ctl.bias_held == 4
+    np.testing.assert_array_equal(ctl.controller.a_b, a_b)
+
+
 # ---- the reference generator --------------------------------------------------------------------
 
 

@@ -354,6 +354,11 @@ class PnmpcController:
 
     # ---- the sample -------------------------------------------------------------------------
 
+    @property
+    def bias_time_s(self) -> float | None:
+        """The time of the newest bias sample folded in (None: none yet, or none stamped)."""
+        return self._bias_t
+
     def update_bias(self, d: np.ndarray | None, t: float | None = None) -> None:
         """Fold one bias sample d = y - y_m (2 n_task), of the sample at time ``t``, into the
         acceleration-bias estimate.

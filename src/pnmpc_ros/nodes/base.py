@@ -221,17 +221,26 @@ class SampleLogic:
         return handler
 
     def admit(
-        self, topic: topo.Topic, store: StampedStore, msg: Any, ns: int, *, span_ns: int = 0, parsed: Any = None
+        self,
+        topic: topo.Topic,
+        store: StampedStore,
+        msg: Any,
+        ns: int,
+        *,
+        span_ns: int = 0,
+        parsed: Any = None,
+        late_ns: int = 0,
     ) -> bool:
         """The stamp rules every sample topic follows: not before the newest handled sample (a
-        message covering ``span_ns`` after its stamp may start before it), not further ahead of it
+        message covering ``span_ns`` after its stamp may start before it, and one of a topic whose
+        late messages are still of use up to ``late_ns`` before it), not further ahead of it
         than ``max_ahead_samples``, and no second, different message for a stamp already held (a
         repeat of the same message is a re-send, and is let through; a message held serialised
         repeats one whose bytes differ, in padding, say, when what was ``parsed`` of the two is equal)."""
         if ns < 0:
             self.rejections.refuse(topic.name, "malformed", f"negative stamp {ns} ns")
             return False
-        if self.done_ns >= 0 and ns + span_ns < self.done_ns:
+        if self.done_ns >= 0 and ns + span_ns + late_ns < self.done_ns:
             detail = f"stamp {ns * 1e-9:.4f} s, handled up to {self.done_ns * 1e-9:.4f} s"
             self.rejections.refuse(topic.name, "stale", detail)
             return False
@@ -260,6 +269,7 @@ class SampleLogic:
         parse: Callable[[Any], Any] | None = None,
         span_ns: int = 0,
         decode: Callable[[bytes], tuple[int, Any]] | None = None,
+        late_ns: int = 0,
     ) -> Callable[[Any], None]:
         """A guarded handler that checks the stamp and the content (``parse`` raises MessageError,
         or returns what the step will use), stores the message, then runs the step.
@@ -275,7 +285,7 @@ class SampleLogic:
             else:
                 ns = m.from_stamp(msg.header.stamp)
                 parsed = parse(msg) if parse is not None else None
-            if self.admit(topic, store, msg, ns, span_ns=span_ns, parsed=parsed):
+            if self.admit(topic, store, msg, ns, span_ns=span_ns, parsed=parsed, late_ns=late_ns):
                 store.put(msg, parsed, ns)
                 self.step()
 

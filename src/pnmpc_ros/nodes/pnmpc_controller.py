@@ -28,7 +28,8 @@ from pnmpc_core.controller import (
     even_blocking,
 )
 from pnmpc_core.errors import PnmpcError
-from pnmpc_core.model import RobotModel, initial_task_pose, mass_matrix
+from pnmpc_core.model import RobotModel, initial_task_pose, mass_matrix, task_kinematics
+from pnmpc_core.process_model import bias
 from pnmpc_core.reference import Reference, make_reference
 from pnmpc_core.safety import safe_damping_torque
 
@@ -39,6 +40,9 @@ from .parameters import CONTROLLER_GAINS, CONTROLLER_WEIGHTS, ParameterError, we
 
 #: Parsed reference windows kept (a window is parsed once, when first used).
 WINDOWS_KEPT = 4
+#: Realtime: a model output up to this many samples older than the newest answered one is still
+#: taken, as a bias sample (within the states kept, base.HISTORY).
+LATE_BIAS_SAMPLES = 32
 
 
 class SampledReference:
@@ -112,8 +116,15 @@ class ControllerLogic(StateLogic):
 
     In lockstep a sample is answered once its state, its model output y_m and a reference
     window covering its horizon are all in, in order. In realtime the newest state is answered at
-    once: without its y_m the bias estimate is held (``bias_held``), and without a covering
-    window the sample is skipped (``reference_short``) and the plant holds its command.
+    once: without its y_m the bias estimate takes the newest bias sample there is instead, d of
+    an earlier sample whose y_m came after that sample was answered (``bias_late``), or, with
+    none newer than the last one taken, is held (``bias_held``). Without a covering window the
+    sample is skipped (``reference_short``) and the plant holds its command.
+
+    Why late model outputs count: at 1 kHz in split mode the process model's y_m(k) comes after
+    the controller took state k in nine samples of ten, and a bias held for most of a second
+    while the contact force changed lost the track (docs/performance.md, "The bias from late
+    model outputs").
     """
 
     def __init__(
@@ -127,7 +138,9 @@ class ControllerLogic(StateLogic):
         self.ym_store, self.ref_store = StampedStore(), StampedStore()
         self._windows: OrderedDict[int, SampledReference] = OrderedDict()  # parsed once, by start stamp
         self.fallbacks = 0
-        self.bias_held = 0  # realtime: samples whose y_m was not in, so the bias estimate was held
+        self.bias_held = 0  # realtime: samples whose y_m was not in, nor a newer late one: the bias estimate was held
+        self.bias_late = 0  # realtime: samples whose bias sample was an earlier sample's late y_m
+        self._task_ws = model.create_workspace()  # y of an earlier sample, for its late y_m
         self.reference_short = 0  # realtime: samples skipped because no reference window covered them
         self.safe_commands = 0  # samples answered with the safe command (the controller failed)
         self._safe_ws = model.create_workspace()
@@ -146,6 +159,7 @@ class ControllerLogic(StateLogic):
             self.ym_store,
             partial(m.parse_task_vector, lay),
             decode=partial(m.decode_task_vector, lay),
+            late_ns=LATE_BIAS_SAMPLES * self.Ts_ns if self.mode == "realtime" else 0,
         )
         ym = (topo.MODEL_OUTPUT, take_ym)
         if self.servo:  # split mode: mu_r from controller_config, as the servo takes it (no window to wait for)
@@ -210,7 +224,7 @@ class ControllerLogic(StateLogic):
                 self.reference_short += 1  # no window covers this sample: the plant holds its command
                 return
             ym_msg = self.ym_store.get(ns)
-            if ym_msg is None:
+            if ym_msg is None and not self._fold_late_bias(ns):
                 self.bias_held += 1
         if self._new_weights is not None:
             self.controller.set_weights(self._new_weights)
@@ -255,6 +269,7 @@ class ControllerLogic(StateLogic):
             ("position_error_m", float(np.linalg.norm(out.e[self._pos]))),
             ("fallbacks", self.fallbacks),
             ("bias_held", self.bias_held),
+            ("bias_late", self.bias_late),
             ("reference_short", self.reference_short),
             ("variant", self.settings.variant),
             ("safe_commands", self.safe_commands),
@@ -266,6 +281,30 @@ class ControllerLogic(StateLogic):
         self.p_diag.publish(diag)
         self._outputs = [(self.p_cmd, cmd), (self.p_diag, diag)]
         self.done_ns = ns
+
+    def _fold_late_bias(self, ns: int) -> bool:
+        """Fold d = y - y_m of the newest earlier sample whose y_m and state are both in and
+        that is newer than the last bias sample folded; False if there is none."""
+        last = self.controller.bias_time_s
+        last_ns = -1 if last is None else round(last * 1e9)
+        ready = [
+            k
+            for k in self.ym_store.stamps_newest_first()  # in arrival order, so every one is looked at
+            if last_ns < k < ns
+            and self.ym_store.parsed(k) is not None  # sample 0's is empty: nothing predicted it
+            and self.js.get(k) is not None
+            and self.odom.get(k) is not None
+        ]
+        if not ready:
+            return False
+        k = max(ready)
+        q, v = self.state(k)
+        ws = self._task_ws
+        task_kinematics(self.controller.model, ws, q, v, jdot=False)
+        y = np.concatenate([ws.mu, ws.mudot])
+        self.controller.update_bias(bias(self.controller.model, y, self.ym_store.parsed(k)), k * 1e-9)
+        self.bias_late += 1
+        return True
 
     def _admissible(self, tau: np.ndarray) -> bool:
         lim = self.controller.model.torque_limits
