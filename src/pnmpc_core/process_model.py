@@ -14,7 +14,7 @@ import numpy as np
 import pinocchio as pin
 
 from .errors import PnmpcError
-from .model import RobotModel, task_error, task_kinematics
+from .model import RobotModel, Workspace, task_error, task_kinematics
 
 
 class ProcessModel:
@@ -52,8 +52,13 @@ class ProcessModel:
 
     def output(self, q: np.ndarray, v: np.ndarray) -> np.ndarray:
         """y = [mu; mudot] (eq 9a)."""
-        task_kinematics(self.model, self.ws, q, v, jdot=False)
-        return np.concatenate([self.ws.mu, self.ws.mudot])
+        return output(self.model, self.ws, q, v)
+
+
+def output(model: RobotModel, ws: Workspace, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """y = [mu; mudot] (eq 9a) at (q, v), in ``ws``: what y_m predicts, and what d compares it with."""
+    task_kinematics(model, ws, q, v, jdot=False)
+    return np.concatenate([ws.mu, ws.mudot])
 
 
 def bias(model: RobotModel, y: np.ndarray, y_m: np.ndarray) -> np.ndarray:

@@ -28,8 +28,8 @@ from pnmpc_core.controller import (
     even_blocking,
 )
 from pnmpc_core.errors import PnmpcError
-from pnmpc_core.model import RobotModel, initial_task_pose, mass_matrix, task_kinematics
-from pnmpc_core.process_model import bias
+from pnmpc_core.model import RobotModel, initial_task_pose, mass_matrix
+from pnmpc_core.process_model import bias, output
 from pnmpc_core.reference import Reference, make_reference
 from pnmpc_core.safety import safe_damping_torque
 
@@ -123,8 +123,8 @@ class ControllerLogic(StateLogic):
 
     Why late model outputs count: at 1 kHz in split mode the process model's y_m(k) comes after
     the controller took state k in nine samples of ten, and a bias held for most of a second
-    while the contact force changed lost the track (docs/performance.md, "The bias from late
-    model outputs").
+    while the contact force changed lost the track (docs/performance.md, "2026-12-24, evening:
+    the lost track was the bias").
     """
 
     def __init__(
@@ -289,7 +289,7 @@ class ControllerLogic(StateLogic):
         last_ns = -1 if last is None else round(last * 1e9)
         ready = [
             k
-            for k in self.ym_store.stamps_newest_first()  # in arrival order, so every one is looked at
+            for k in self.ym_store.stamps_newest_first()  # by arrival, not by stamp: hence max() below
             if last_ns < k < ns
             and self.ym_store.parsed(k) is not None  # sample 0's is empty: nothing predicted it
             and self.js.get(k) is not None
@@ -298,11 +298,9 @@ class ControllerLogic(StateLogic):
         if not ready:
             return False
         k = max(ready)
-        q, v = self.state(k)
-        ws = self._task_ws
-        task_kinematics(self.controller.model, ws, q, v, jdot=False)
-        y = np.concatenate([ws.mu, ws.mudot])
-        self.controller.update_bias(bias(self.controller.model, y, self.ym_store.parsed(k)), k * 1e-9)
+        model = self.controller.model
+        y = output(model, self._task_ws, *self.state(k))
+        self.controller.update_bias(bias(model, y, self.ym_store.parsed(k)), k * 1e-9)
         self.bias_late += 1
         return True
 
