@@ -37,19 +37,26 @@ import yaml
 from bench_machine import describe
 from pnmpc_core.description import default_config_dir
 from pnmpc_ros.argtypes import domain_block_error
+from pnmpc_ros.errors import SuiteError
 from pnmpc_ros.ros_env import ensure_ros_environment
+from pnmpc_ros.start.script import pinning
+from pnmpc_ros.start.script import plant_cpu as plant_cpu_arg
 from pnmpc_ros.wiring import topology as topo
 
 
-def plant_diagnostics(domain: int, seconds: float, mode: str) -> subprocess.Popen[str]:
+def plant_diagnostics(domain: int, seconds: float, mode: str, cpus: frozenset[int] | None) -> subprocess.Popen[str]:
     """Listen in a separate process for ``seconds`` from the plant's first report: its last
     report, and the controller's counters (fallbacks, bias_held, reference_short) from its newest
     diagnostics, prefixed ctl_. Returned once it listens, to be started before the suite: a participant
     that joins during the run stalls the plant's publish for ~333 ms on the first sample it
     sends there (Fast DDS's shared-memory port check, eProsima/Fast-DDS#6535), which is then in
-    every figure; scripts/bench_joiners.py measures that on its own."""
+    every figure; scripts/bench_joiners.py measures that on its own. On ``cpus`` (the suite's
+    rest, off the plant's CPU), if given."""
     code = f"""
-import collections, json, time, pnmpc_ros, rclpy
+import collections, json, os, time
+if {sorted(cpus) if cpus else None!r}:  # before rclpy starts its threads
+    os.sched_setaffinity(0, {sorted(cpus) if cpus else None!r})
+import pnmpc_ros, rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import QoSProfile
 from rclpy.serialization import deserialize_message
@@ -138,6 +145,7 @@ def run(
     priorities: bool,
     servo: bool = False,
     planner_fifo: bool = False,
+    plant_cpu: str = "auto",
 ) -> dict[str, str]:
     cfg = default_config_dir()
     ctl = yaml.safe_load((cfg / "controller.yaml").read_text())
@@ -180,8 +188,11 @@ def run(
         "--params-file",
         str(params_path),
         *(["--servo"] if servo else []),
+        "--plant-cpu",
+        plant_cpu,
     ]
-    listener = plant_diagnostics(domain, seconds, mode)
+    pinned = pinning(plant_cpu, os.sched_getaffinity(0), split=servo) if mode == "realtime" else None
+    listener = plant_diagnostics(domain, seconds, mode, None if pinned is None else pinned[1])
     suite = subprocess.Popen(start, stdout=subprocess.PIPE, text=True)
     wait_until_up(suite, listener)
     wall0 = time.monotonic()
@@ -248,6 +259,14 @@ def main() -> int:
         "split_realtime_priority; docs/performance.md, RT throttling)",
     )
     ap.add_argument(
+        "--plant-cpu",
+        type=plant_cpu_arg,
+        default="auto",
+        metavar="auto|none|N",
+        help="realtime runs: pnmpc start's --plant-cpu (the plant on a CPU of its own; this script's listener "
+        "then runs on the rest)",
+    )
+    ap.add_argument(
         "--runs",
         default="realtime:500,realtime:1000,lockstep:500,split:500,split:1000",
         help="comma-separated mode:rate_hz pairs; mode lockstep, realtime or split (realtime with --servo)",
@@ -260,6 +279,10 @@ def main() -> int:
         ap.error(f"--seconds must be > 0, not {args.seconds:g}")
     if wrong := domain_block_error(args.domain_id, len(runs), "the runs"):
         ap.error(wrong)
+    try:
+        pinning(args.plant_cpu, os.sched_getaffinity(0), split=True)
+    except SuiteError as exc:
+        ap.error(str(exc))
     print(f"machine: {describe()}; load average {os.getloadavg()[0]:.2f}", flush=True)
     print(
         "| mode | rate | samples | latency median (ms) | p99 (ms) | p99.9 (ms) | max (ms) | missed samples | miss rate "
@@ -284,6 +307,7 @@ def main() -> int:
                 not args.no_priorities,
                 servo,
                 args.planner_fifo,
+                str(args.plant_cpu),
             )
             cpu = d.pop("cpu_ms_per_sample")
             if mode == "realtime":  # per sample period of wall time: a lockstep sample has no fixed period

@@ -69,6 +69,9 @@ def test_suite_params_file_sets_only_parameters_of_the_schema() -> None:
         (topo.PLANT, "on_bad_command", "ignore", "parameter on_bad_command: must be one of ['hold', 'safe']"),
         (topo.REFERENCE, "lookahead", 12, "parameter lookahead: must be an integer >= window_every + horizon + 1 = 21"),
         (topo.PROCESS, "realtime_priority", 120, "parameter realtime_priority: must be an integer 0-99"),
+        (topo.PLANT, "cpus", "1-0", "parameter cpus: must be a CPU list of this machine, or empty: '1-0' is not"),
+        (topo.PLANT, "cpus", "4096", "parameter cpus: must be a CPU list of this machine, or empty: CPU 4096 does"),
+        (topo.CONTROLLER, "cpus", "0;1", "parameter cpus: must be a CPU list of this machine, or empty: '0;1'"),
     ],
 )
 def test_a_bad_value_is_refused_naming_the_parameter_and_the_rule(

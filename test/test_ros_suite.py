@@ -361,6 +361,27 @@ def test_every_node_answers_parameter_requests(procs: Procs, tmp_path) -> None:
     assert suite.interrupt(timeout=30) == 0
 
 
+def test_a_node_in_realtime_runs_every_thread_of_its_own_and_of_dds_on_its_cpus(procs: Procs) -> None:
+    """The start script gives the plant a CPU of its own (pnmpc start --plant-cpu): the node sets
+    it for all its threads, DDS's included, which exist by then."""
+    cpu = max(os.sched_getaffinity(0))
+    args = ["mode:=realtime", f"cpus:='{cpu}'"]
+    p = procs.start(
+        [sys.executable, "-m", "pnmpc_ros.node", topo.PROCESS, "--ros-args", *(w for a in args for w in ("-p", a))],
+        env=ros_env(domain(4)),
+    )
+    deadline = time.monotonic() + 60
+    while f"on CPUs {cpu}" not in p.stderr and "refused" not in p.stderr:
+        assert p.poll() is None, p.stderr
+        assert time.monotonic() < deadline, p.stderr
+        time.sleep(0.1)
+    assert "refused" not in p.stderr, p.stderr
+    tids = [int(t) for t in os.listdir(f"/proc/{p.popen.pid}/task")]
+    assert len(tids) > 3  # rclpy's and Fast DDS's threads are there too
+    assert {t: os.sched_getaffinity(t) for t in tids} == {t: {cpu} for t in tids}
+    assert p.interrupt() == 0, p.stderr
+
+
 @pytest.mark.parametrize(("split", "policy", "priority"), [(0, os.SCHED_OTHER, 0), (-1, os.SCHED_FIFO, 70)])
 def test_in_split_mode_a_planner_node_takes_split_realtime_priority_over_realtime_priority(
     procs: Procs, split: int, policy: int, priority: int

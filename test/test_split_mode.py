@@ -5,6 +5,7 @@ real DDS whose /diagnostics carry the plan's age."""
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import sys
 from pathlib import Path
@@ -25,6 +26,7 @@ from pnmpc_ros.nodes.parameters import CONTROLLER, ParameterError
 from pnmpc_ros.nodes.plant_simulator import PlantLogic, PlantLoopSettings
 from pnmpc_ros.nodes.pnmpc_controller import ControllerLogic, check_split_mode, controller_settings
 from pnmpc_ros.nodes.process_model import ProcessModelLogic
+from pnmpc_ros.sched import cpu_list_text
 from pnmpc_ros.start.script import _node_command, build_parser, node_overrides, recorded_topics
 from pnmpc_ros.start.script import main as start_main
 from pnmpc_ros.wiring import messages as m
@@ -356,6 +358,12 @@ def test_realtime_split_mode_run_completes_and_its_diagnostics_carry_the_plan_ag
         assert key in servo, key
     assert float(servo["t"]) == pytest.approx(3.0, abs=0.01)  # the status at the run's end
     assert float(plant["tracking_rms_m"]) > 0  # the plant measured its truth after t = 2 s
+    allowed = os.sched_getaffinity(0)
+    if len(allowed) >= 2:  # --plant-cpu auto: the servo's CPU to itself, the planner's nodes on the rest
+        rest = cpu_list_text(allowed - {max(allowed)})
+        assert f"[{topo.PLANT}]: on CPUs {max(allowed)}" in suite.stderr, suite.stderr
+        for name in (topo.CONTROLLER, topo.PROCESS, topo.KINEMATICS, topo.REFERENCE):
+            assert f"[{name}]: on CPUs {rest}" in suite.stderr, (name, suite.stderr)
 
 
 @pytest.mark.dds

@@ -12,7 +12,9 @@ import pytest
 import yaml
 
 from conftest import CONFIG, domain
-from pnmpc_ros.start.script import _node_command, build_parser, main, node_overrides, params_file_values
+from pnmpc_ros.errors import SuiteError
+from pnmpc_ros.sched import parse_cpu_list
+from pnmpc_ros.start.script import _node_command, build_parser, main, node_overrides, params_file_values, pinning
 from pnmpc_ros.wiring import topology as topo
 
 PNMPC = shutil.which("pnmpc") or str(Path(sys.executable).with_name("pnmpc"))
@@ -26,6 +28,8 @@ PNMPC = shutil.which("pnmpc") or str(Path(sys.executable).with_name("pnmpc"))
         (["--domain-id", "300"], "--domain-id: must be 0..232"),
         (["--controller", "lqr"], "--controller: invalid choice: 'lqr'"),
         (["--nodes", "planner"], "--nodes: invalid choice: 'planner'"),
+        (["--plant-cpu", "4096"], "--plant-cpu: CPU 4096 does not exist: this machine has CPUs 0-"),
+        (["--plant-cpu", "last"], "--plant-cpu: must be auto, none or a CPU number, got 'last'"),
     ],
 )
 def test_start_refuses_bad_arguments_naming_the_option(args: list[str], message: str, capsys) -> None:
@@ -87,6 +91,31 @@ def test_the_plant_waits_for_its_readers_by_name_and_is_given_no_empty_list() ->
     alone = build_parser().parse_args(["--nodes", topo.PLANT])
     assert "wait_for_readers" not in node_overrides(topo.PLANT, alone)
     assert not any(arg.endswith(":=") for arg in _node_command(topo.PLANT, alone))
+
+
+def test_plant_cpu_auto_gives_the_servo_the_last_cpu_in_split_mode_and_full_rate_none() -> None:
+    assert pinning("auto", {0, 1, 2, 3}, split=True) == ({3}, {0, 1, 2})
+    assert pinning("auto", {0, 2}, split=True) == ({2}, {0})  # the CPUs this process may use, not all there are
+    assert pinning("auto", {0, 1}, split=False) is None  # full rate: its loop goes through the other nodes
+    assert pinning(0, {0, 1}, split=False) == ({0}, {1})  # unless asked for
+    assert pinning("auto", {0}, split=True) is None  # one CPU: nothing to set apart
+    assert pinning("none", {0, 1}, split=True) is None
+    with pytest.raises(SuiteError, match="--plant-cpu 1: this process may use CPUs 0,2-3"):
+        pinning(1, {0, 2, 3}, split=True)
+    with pytest.raises(SuiteError, match="--plant-cpu 0: this process may use CPUs 0; the plant's"):
+        pinning(0, {0}, split=True)
+
+
+def test_in_realtime_the_start_script_gives_each_node_its_cpus_in_quotes_rcl_reads_as_a_string() -> None:
+    args = build_parser().parse_args(["--mode", "realtime", "--servo"])
+    args.pinning = pinning("auto", {0, 1, 2}, split=True)
+    assert node_overrides(topo.PLANT, args)["cpus"] == "2"
+    assert f"{topo.PLANT}:cpus:='2'" in _node_command(topo.PLANT, args)  # -p cpus:=2 is an integer to rcl
+    for name in set(topo.NODES) - {topo.PLANT}:
+        assert node_overrides(name, args)["cpus"] == "0-1"
+        assert parse_cpu_list(node_overrides(name, args)["cpus"]) == {0, 1}
+    plain = build_parser().parse_args(["--mode", "realtime", "--plant-cpu", "none"])
+    assert not any("cpus" in a for a in _node_command(topo.PLANT, plain))
 
 
 STUCK_TEARDOWN = """

@@ -115,6 +115,7 @@ def main(argv: list[str] | None = None, stop: StopRequest | None = None) -> int:
         # The events executor dispatches a ready message in ~20 us; the single-threaded one
         # rebuilds its wait set for every callback (~100-300 us with a suite node's entities).
         # spin_once in a loop: its spin() did not fire steady timers here.
+        node.apply_cpu_affinity()
         node.apply_realtime_priority()
         executor = EventsExecutor()
         executor.add_node(node)

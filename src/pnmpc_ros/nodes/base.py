@@ -38,7 +38,7 @@ from pnmpc_core.controller import ControllerSettings, load_controller_settings
 from pnmpc_core.model import RobotModel, TaskLayout
 
 from ..bag.types import message_class
-from ..sched import set_fifo_priority
+from ..sched import cpu_list_text, parse_cpu_list, set_cpu_affinity, set_fifo_priority
 from ..wiring import messages as m
 from ..wiring import topology as topo
 from ..wiring.authority import CommandAuthority, Unauthorised, other_publishers
@@ -495,6 +495,18 @@ class SuiteNode(Node):
             )
         else:
             self.get_logger().info(f"SCHED_FIFO priority {self.priority}")
+
+    def apply_cpu_affinity(self) -> None:
+        """Realtime mode: the node's threads on the CPUs of its ``cpus`` parameter, or a warning
+        and the CPUs it was started with."""
+        if self.mode != "realtime" or not self.params["cpus"]:
+            return
+        cpus = parse_cpu_list(self.params["cpus"])
+        refused = set_cpu_affinity(cpus)
+        if refused:
+            self.get_logger().warning(f"cpus {self.params['cpus']}: refused ({refused}); running on the CPUs it had")
+        else:
+            self.get_logger().info(f"on CPUs {cpu_list_text(cpus)}")
 
     def publish_status(self) -> None:
         """How many messages this node has published on each topic, as of ``sent_at_ns`` (the

@@ -31,6 +31,7 @@ from pnmpc_core.servo import MAX_PLAN_AGE_MAX_S
 from pnmpc_core.settings import DAY_S, SettingsValueError, bound_text, load_yaml, short_key, show
 
 from ..errors import SuiteError
+from ..sched import parse_cpu_list
 from ..wiring import topology as topo
 
 #: The parameter values read so far (in table order) and the node's controller settings: what a
@@ -128,6 +129,18 @@ def _bounded(kind: type[int] | type[float], lo: float, hi: float, *, lo_open: bo
     return Check(rule, lambda v, _c: above_lo(v) and v <= hi, explain_value=broken)
 
 
+def _cpus_ok(value: str, _ctx: Context) -> bool:
+    return _cpus_broken(value, _ctx) is None
+
+
+def _cpus_broken(value: str, _ctx: Context) -> str | None:
+    try:
+        parse_cpu_list(value)
+    except SuiteError as exc:
+        return f"a CPU list of this machine, or empty: {exc}"
+    return None
+
+
 def _cfg(name: str) -> str:
     return str(default_config_dir() / name)
 
@@ -180,6 +193,15 @@ COMMON: tuple[Param, ...] = (
         "split mode (servo): the node's SCHED_FIFO priority in place of realtime_priority (-1: realtime_priority; "
         "0: the normal scheduler, as config/suite.yaml gives the planner's nodes, off the servo's critical path)",
         check=_int_range(-1, 99),
+    ),
+    Param(
+        "cpus",
+        str,
+        "",
+        "realtime mode: the CPUs the node's threads run on, as Linux lists them (1, 0-2,5; empty: the CPUs it "
+        "was started with). pnmpc start in split mode gives plant_simulator a CPU of its own and the other "
+        "nodes the rest (its --plant-cpu)",
+        check=Check("a CPU list of this machine (like 1 or 0-3), or empty", _cpus_ok, explain_value=_cpus_broken),
     ),
     Param(
         "servo",

@@ -38,7 +38,7 @@ from .. import ensure_ros_environment
 from ..argtypes import add_dds_options, apply_dds_options, non_negative_float
 from ..errors import SuiteError
 from ..lifeline import ERROR_FD_VAR, STOP_SIGNALS, child_env
-from ..sched import set_fifo_priority
+from ..sched import cpu_list_text, set_cpu_affinity, set_fifo_priority
 from ..wiring import topology as topo
 from ..wiring.topology import NODES, PLANT
 
@@ -75,6 +75,17 @@ def build_parser() -> argparse.ArgumentParser:
         help="split mode (realtime only): the controller publishes plans at its own rate and the plant's servo "
         "applies them at every tick (docs/topics.md)",
     )
+    ap.add_argument(
+        "--plant-cpu",
+        type=plant_cpu,
+        default="auto",
+        metavar="auto|none|N",
+        help="realtime mode: the CPU that plant_simulator has to itself; the other nodes, the recorder and this "
+        "script run on the rest. auto (default): in split mode (--servo) the last CPU this script may use, when it "
+        "may use two or more, and none in full-rate mode; none: every process on every CPU (docs/performance.md, "
+        "'A core of its own for the servo')",
+    )
+    ap.set_defaults(pinning=None)  # set by main: (the plant's CPUs, the rest's), or None
     add_dds_options(ap)
     ap.add_argument(
         "--nodes",
@@ -113,6 +124,39 @@ def build_parser() -> argparse.ArgumentParser:
         help="record every topic of the started nodes to this rosbag2 MCAP bag (must not exist)",
     )
     return ap
+
+
+def plant_cpu(text: str) -> str | int:
+    """An argparse type: auto, none or a CPU number of this machine."""
+    if text in ("auto", "none"):
+        return text
+    try:
+        cpu = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be auto, none or a CPU number, got {text!r}") from None
+    n = os.cpu_count() or 1
+    if not 0 <= cpu < n:
+        raise argparse.ArgumentTypeError(f"CPU {cpu} does not exist: this machine has CPUs 0-{n - 1}")
+    return cpu
+
+
+def pinning(choice: str | int, allowed: set[int], *, split: bool) -> tuple[frozenset[int], frozenset[int]] | None:
+    """The plant's CPU and the rest's, from a ``--plant-cpu`` value and the CPUs this process may
+    use, or None. ``auto`` sets a CPU apart in split mode only (``split``), on two CPUs or more.
+    SuiteError for a CPU this process may not use.
+
+    Measured on two cores (docs/performance.md, "A core of its own for the servo"): the servo
+    alone on one missed 1.2-5x fewer ticks, and the planner, its nodes on the other, made fewer
+    plans. Full rate goes through those nodes at every sample, and lost its track that way."""
+    if choice == "none" or (choice == "auto" and (not split or len(allowed) < 2)):
+        return None
+    cpu = max(allowed) if choice == "auto" else int(choice)
+    if cpu not in allowed or len(allowed) < 2:
+        raise SuiteError(
+            f"--plant-cpu {cpu}: this process may use CPUs {cpu_list_text(allowed)}; the plant's must be one of "
+            "them, with another left for the rest"
+        )
+    return frozenset({cpu}), frozenset(allowed - {cpu})
 
 
 RECORDER = "recorder"  # its key among the processes
@@ -156,6 +200,9 @@ def node_overrides(name: str, args: argparse.Namespace) -> dict[str, object]:
             values["wait_for_clock_node"] = topo.REFERENCE
     if name == topo.CONTROLLER and args.controller:
         values["variant"] = args.controller
+    if args.pinning is not None:
+        plant, rest = args.pinning
+        values["cpus"] = cpu_list_text(plant if name == PLANT else rest)
     if args.servo:
         values["servo"] = True
         if name == PLANT and args.controller:  # the servo imposes eq 15 for the variants that do
@@ -167,8 +214,16 @@ def _node_command(name: str, args: argparse.Namespace) -> list[str]:
     cmd = [sys.executable, "-m", "pnmpc_ros.node", name, "--ros-args", "--params-file", args.params_file]
     # Node-qualified: a node's own section in the params file outranks a plain -p.
     for key, value in node_overrides(name, args).items():
-        cmd += ["-p", f"{name}:{key}:={value}"]
+        cmd += ["-p", f"{name}:{key}:={_ros_arg_value(value)}"]
     return cmd
+
+
+def _ros_arg_value(value: object) -> str:
+    """``value`` as a ``-p`` argument: rcl reads it as YAML, so a string that YAML would take for
+    something else (a CPU list "1" for an integer) goes in quotes."""
+    if isinstance(value, str) and not isinstance(yaml.safe_load(value or "''"), str):
+        return "'" + value.replace("'", "''") + "'"
+    return str(value)
 
 
 def params_file_values(path: Path, node: str) -> dict[str, object]:
@@ -468,6 +523,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.servo and (args.mode != "realtime" or args.out):
         print("pnmpc start: error: --servo: split mode runs with --mode realtime, without --out", file=sys.stderr)
         return 2
+    try:
+        if args.mode == "realtime" and PLANT in args.nodes:  # lockstep keeps no time; elsewhere, no plant
+            args.pinning = pinning(args.plant_cpu, os.sched_getaffinity(0), split=args.servo)
+    except SuiteError as exc:
+        print(f"pnmpc start: error: {exc}", file=sys.stderr)
+        return 2
     from ..nodes.parameters import check_params_file
 
     try:  # as the nodes will read it, with this script's -p overrides: before any node starts
@@ -543,6 +604,10 @@ def _run(
     from .monitor import Monitor
 
     suite = Suite(args)
+    if args.pinning is not None:  # before rclpy starts its threads; the recorder inherits it
+        refused = set_cpu_affinity(args.pinning[1])
+        if refused and not args.quiet:
+            print(f"pnmpc start: CPU affinity refused ({refused}); the script runs on every CPU", flush=True)
     if args.mode == "realtime":  # before rclpy starts its threads; the nodes do not inherit it
         refused = set_fifo_priority(SCRIPT_REALTIME_PRIORITY, reset_on_fork=True)
         if refused and not args.quiet:
