@@ -319,7 +319,7 @@ def main() -> int:
             ticks = steps + overruns if servo else steps
             rate = f"{1 / Ts:.0f} Hz"
             sim_per_wall = float(d.get("t", 0)) / max(float(d.get("wall_s", 1)), 1e-9)
-            miss = f"{100 * late / ticks:.2f} %" if ticks else "-"
+            miss = f"{100 * late / ticks:.3f} %" if ticks else "-"
             rt = mode == "realtime"
             rms = float(d.get("tracking_rms_m", -1))
             settle = float(d.get("settling_time_s", -1))

@@ -146,7 +146,7 @@ def pinning(choice: str | int, allowed: set[int], *, split: bool) -> tuple[froze
     SuiteError for a CPU this process may not use.
 
     Measured on two cores (docs/performance.md, "A core of its own for the servo"): the servo
-    alone on one missed 1.2-5x fewer ticks, and the planner, its nodes on the other, made fewer
+    alone on one missed 1.1-5x fewer ticks at 1 kHz, and the planner, its nodes on the other, made fewer
     plans. Full rate goes through those nodes at every sample, and lost its track that way."""
     if choice == "none" or (choice == "auto" and (not split or len(allowed) < 2)):
         return None
