@@ -109,11 +109,15 @@ def test_every_process_of_ours_gets_the_suites_fast_dds_profile_unless_it_names_
 #: knows the other has heard it; each prints the Fast DDS shared-memory ports it has mapped (its own
 #: listening ports, and the ports of those it sends to).
 _PORT_PROBE = """
-import sys, time
+import faulthandler, sys, time
+# A probe once ran past the test's 120 s in CI with nothing on stderr (not reproduced): a hang
+# anywhere now ends it with every thread's stack on stderr, and each stage says it was reached.
+faulthandler.dump_traceback_later(100, exit=True)
 import pnmpc_ros, rclpy
 from std_msgs.msg import String
 me = sys.argv[1]
 rclpy.init(); n = rclpy.create_node('port_probe_' + me)
+print('started', file=sys.stderr, flush=True)
 heard = {}  # who -> whether it has heard both of us
 n.create_subscription(String, 'port_probe', lambda m: heard.__setitem__(*m.data.split()), 10)
 p = n.create_publisher(String, 'port_probe', 10)
@@ -131,8 +135,10 @@ def run(until, done=lambda: False):
 run(time.monotonic() + 60, lambda: len(heard) == 2 and all(v == '1' for v in heard.values()))
 run(time.monotonic() + 1.0)
 ports = sorted({l.split()[-1] for l in open('/proc/self/maps') if '/fastrtps_port' in l})
-print(' '.join(sorted(heard)), '|', ' '.join(ports))
+print(' '.join(sorted(heard)), '|', ' '.join(ports), flush=True)
+print('heard', ' '.join(sorted(heard)) or 'nobody', '; tearing down', file=sys.stderr, flush=True)
 n.destroy_node(); rclpy.shutdown()
+print('done', file=sys.stderr, flush=True)
 """
 
 
@@ -161,7 +167,7 @@ def test_user_data_between_processes_of_ours_goes_over_udp_so_no_shared_memory_p
         outs = []
         for p in pair:
             p.wait(120)
-            assert p.returncode == 0, p.stderr
+            assert p.returncode == 0, (name, p.stdout, p.stderr)
             assert "XMLPARSER" not in p.stderr, p.stderr
             heard, ports = p.stdout.strip().split("|")
             assert heard.split() == ["a", "b"], f"{name}: {p.stdout}"
