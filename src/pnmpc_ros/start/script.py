@@ -38,7 +38,7 @@ from .. import ensure_ros_environment
 from ..argtypes import add_dds_options, apply_dds_options, non_negative_float
 from ..errors import SuiteError
 from ..lifeline import ERROR_FD_VAR, STOP_SIGNALS, child_env
-from ..sched import cpu_list_text, set_cpu_affinity, set_fifo_priority
+from ..sched import cpu_list_text, parse_cpu_list, set_cpu_affinity, set_fifo_priority
 from ..wiring import topology as topo
 from ..wiring.topology import NODES, PLANT
 
@@ -127,17 +127,16 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def plant_cpu(text: str) -> str | int:
-    """An argparse type: auto, none or a CPU number of this machine."""
+    """An argparse type: auto, none or a CPU number of this machine (checked as the nodes' ``cpus``)."""
     if text in ("auto", "none"):
         return text
+    if not text.isdigit():
+        raise argparse.ArgumentTypeError(f"must be auto, none or a CPU number, got {text!r}")
     try:
-        cpu = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be auto, none or a CPU number, got {text!r}") from None
-    n = os.cpu_count() or 1
-    if not 0 <= cpu < n:
-        raise argparse.ArgumentTypeError(f"CPU {cpu} does not exist: this machine has CPUs 0-{n - 1}")
-    return cpu
+        parse_cpu_list(text)
+    except SuiteError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return int(text)
 
 
 def pinning(choice: str | int, allowed: set[int], *, split: bool) -> tuple[frozenset[int], frozenset[int]] | None:
