@@ -52,10 +52,10 @@ def plant_diagnostics(domain: int, seconds: float, mode: str, cpus: frozenset[in
     sends there (Fast DDS's shared-memory port check, eProsima/Fast-DDS#6535), which is then in
     every figure; scripts/bench_joiners.py measures that on its own. On ``cpus`` (the suite's
     rest, off the plant's CPU), if given."""
+    pin = f"os.sched_setaffinity(0, {sorted(cpus)!r})" if cpus else "pass"
     code = f"""
 import collections, json, os, time
-if {sorted(cpus) if cpus else None!r}:  # before rclpy starts its threads
-    os.sched_setaffinity(0, {sorted(cpus) if cpus else None!r})
+{pin}  # before rclpy starts its threads
 import pnmpc_ros, rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.qos import QoSProfile

@@ -362,7 +362,7 @@ def test_realtime_split_mode_run_completes_and_its_diagnostics_carry_the_plan_ag
     if len(allowed) >= 2:  # --plant-cpu auto: the servo's CPU to itself, the planner's nodes on the rest
         rest = cpu_list_text(allowed - {max(allowed)})
         assert f"[{topo.PLANT}]: on CPUs {max(allowed)}" in suite.stderr, suite.stderr
-        for name in (topo.CONTROLLER, topo.PROCESS, topo.KINEMATICS, topo.REFERENCE):
+        for name in set(topo.NODES) - {topo.PLANT}:
             assert f"[{name}]: on CPUs {rest}" in suite.stderr, (name, suite.stderr)
 
 
