@@ -1,7 +1,8 @@
 #!/usr/bin/env python3
 """The node suite on DDS: realtime latency and misses at 500 Hz and 1 kHz; lockstep speed; split mode.
 
-Usage: python scripts/bench_suite.py [--seconds 20] [--domain-id 77] [--runs realtime:500,split:500,split:1000]
+Usage: python scripts/bench_suite.py [--seconds 20] [--domain-id 77] [--plant-cpu auto|none|N] [--record]
+       [--runs realtime:500,split:500,split:1000]
 
 Realtime: the plant ticks on the wall clock at the sample rate, whatever arrives; the latency
 is from a sample's tick (the instant its state stands for) to the plant's receipt of the command
@@ -26,6 +27,7 @@ import argparse
 import contextlib
 import json
 import os
+import re
 import subprocess
 import sys
 import tempfile
@@ -116,7 +118,12 @@ def node_cpu_seconds(start_pid: int) -> dict[str, float]:
             fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
         except OSError:
             continue
-        name = cmd[3] if "pnmpc_ros.node" in cmd else Path(cmd[1]).name if len(cmd) > 1 else pid
+        if "pnmpc_ros.node" in cmd:
+            name = cmd[3]
+        elif len(cmd) > 2 and cmd[1] == "-m":  # the recorder: pnmpc_ros.bag.recorder
+            name = cmd[2].rsplit(".", 1)[-1]
+        else:
+            name = Path(cmd[1]).name if len(cmd) > 1 else pid
         out[name] = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
     return out
 
@@ -146,6 +153,7 @@ def run(
     servo: bool = False,
     planner_fifo: bool = False,
     plant_cpu: str = "auto",
+    record: bool = False,
 ) -> dict[str, str]:
     cfg = default_config_dir()
     ctl = yaml.safe_load((cfg / "controller.yaml").read_text())
@@ -190,10 +198,14 @@ def run(
         *(["--servo"] if servo else []),
         "--plant-cpu",
         plant_cpu,
+        *(["--record", str(tmp / f"bag_{domain}")] if record else []),
     ]
     pinned = pinning(plant_cpu, os.sched_getaffinity(0), split=servo) if mode == "realtime" else None
     listener = plant_diagnostics(domain, seconds, mode, None if pinned is None else pinned[1])
-    suite = subprocess.Popen(start, stdout=subprocess.PIPE, text=True)
+    # Recorded, the start script's stderr goes to a file: its last lines say how much the bag holds.
+    err_path = tmp / f"start_{domain}.err"
+    with err_path.open("w") if record else contextlib.nullcontext() as err:
+        suite = subprocess.Popen(start, stdout=subprocess.PIPE, stderr=err, text=True)
     wait_until_up(suite, listener)
     wall0 = time.monotonic()
     time.sleep(min(2.0, seconds / 4))  # CPU over the middle of the run, once the loop is going
@@ -212,7 +224,18 @@ def run(
     diag["cpu_ms_per_sample"] = {k: 1e3 * (cpu1[k] - cpu0.get(k, 0.0)) / ((c1 - c0) / sample_time) for k in cpu1}
     suite.send_signal(2)
     try:
-        suite.wait(timeout=60)
+        suite.communicate(timeout=60)
+        if record:  # the start script's own check of the bag against the nodes' publication counts
+            text = err_path.read_text()
+            sys.stderr.write(text)
+            found = re.search(r"the bag (holds all ([\d,]+)|lacks ([\d,]+) of the ([\d,]+)) messages", text)
+            if found is None:
+                diag["bag"] = "no completeness line"
+            elif found[2]:
+                diag["bag"] = f"{found[2]} of {found[2]}"
+            else:
+                held = int(found[4].replace(",", "")) - int(found[3].replace(",", ""))
+                diag["bag"] = f"{held:,} of {found[4]}"
     except subprocess.TimeoutExpired:  # a starved start script: it and its nodes are killed
         print(f"the start script did not stop within 60 s ({mode}); killed with its nodes", file=sys.stderr)
         children = Path(f"/proc/{suite.pid}/task/{suite.pid}/children").read_text().split()
@@ -267,6 +290,12 @@ def main() -> int:
         "then runs on the rest)",
     )
     ap.add_argument(
+        "--record",
+        action="store_true",
+        help="record every run (pnmpc start --record, into a temporary folder) and report how many of the "
+        "messages the nodes published the bag holds",
+    )
+    ap.add_argument(
         "--runs",
         default="realtime:500,realtime:1000,lockstep:500,split:500,split:1000",
         help="comma-separated mode:rate_hz pairs; mode lockstep, realtime or split (realtime with --servo)",
@@ -292,6 +321,7 @@ def main() -> int:
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     split_rows: list[str] = []
+    bag_rows: list[str] = []
     with tempfile.TemporaryDirectory() as tmpd:
         tmp = Path(tmpd)
         cpu_tables: list[tuple[str, dict[str, float]]] = []
@@ -308,8 +338,11 @@ def main() -> int:
                 servo,
                 args.planner_fifo,
                 str(args.plant_cpu),
+                args.record,
             )
             cpu = d.pop("cpu_ms_per_sample")
+            if args.record:
+                bag_rows.append(f"| {kind} {1 / Ts:.0f} Hz | {d.get('bag', '-')} |")
             if mode == "realtime":  # per sample period of wall time: a lockstep sample has no fixed period
                 cpu_tables.append((f"{kind} {1 / Ts:.0f} Hz", cpu))
             steps = int(d.get("steps", 0))
@@ -355,6 +388,14 @@ def main() -> int:
         )
         print("|---|---|---|---|---|---|---|---|---|---|---|---|")
         for row in split_rows:
+            print(row)
+    if bag_rows:
+        print()
+        print("Recorded (pnmpc start --record): messages in the bag, of those the nodes reported publishing:")
+        print()
+        print("| run | in the bag |")
+        print("|---|---|")
+        for row in bag_rows:
             print(row)
     print()
     print("CPU per sample (ms), user + system, over the middle of each run; two cores give 2 x the sample time:")

@@ -242,6 +242,39 @@ def test_in_realtime_a_stall_in_the_first_sends_up_to_sample_0_is_off_the_tick_g
     assert plant.k == 5 + servo  # split mode integrates the next sample at the tick
 
 
+@pytest.mark.parametrize("servo", [False, True])
+def test_in_realtime_the_plant_counts_no_overrun_while_it_waits_for_its_readers(model: RobotModel, servo: bool) -> None:
+    """Before sample 0 a tick only checks for the readers, and a check that takes ticks (graph
+    queries at 1 kHz) is no missed tick: the miss rate counts the loop's ticks only."""
+    clock = FakeClock()
+    pubs = FakePublishers()
+    there = {"readers": False}
+    settings = load_controller_settings(CONFIG / "controller.yaml")
+    reference = make_reference(settings.reference, model.layout, initial_task_pose(model))
+    plant = PlantLogic(
+        model.layout,
+        _plant(model),
+        TS,
+        "realtime",
+        PlantLoopSettings(),
+        pubs,
+        ready=lambda: there["readers"],
+        now=clock,
+        servo=Servo(model, settings, reference) if servo else None,
+    )
+    for _ in range(4):
+        plant.poll()
+        clock.t += 3.5 * TS  # each check took three and a half ticks
+    assert pubs.stamps(topo.JOINT_STATES) == []
+    there["readers"] = True
+    plant.poll()
+    assert pubs.stamps(topo.JOINT_STATES) == [0]
+    assert (plant.counts["overruns"], plant.counts["overrun_events"]) == (0, 0)
+    clock.t += 3.5 * TS  # from sample 0 on, a late tick counts
+    plant.poll()
+    assert (plant.counts["overruns"], plant.counts["overrun_events"]) == (2, 1)
+
+
 def test_plant_in_realtime_holds_the_last_command_when_the_next_is_late(model: RobotModel) -> None:
     pubs, clock = FakePublishers(), FakeClock()
     plant = PlantLogic(model.layout, _plant(model), TS, "realtime", PlantLoopSettings(), pubs, now=clock)

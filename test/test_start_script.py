@@ -14,7 +14,16 @@ import yaml
 from conftest import CONFIG, domain
 from pnmpc_ros.errors import SuiteError
 from pnmpc_ros.sched import parse_cpu_list
-from pnmpc_ros.start.script import _node_command, build_parser, main, node_overrides, params_file_values, pinning
+from pnmpc_ros.start.script import (
+    RECORDER_REALTIME_PRIORITY,
+    _node_command,
+    build_parser,
+    main,
+    node_overrides,
+    params_file_values,
+    pinning,
+    recorder_command,
+)
 from pnmpc_ros.wiring import topology as topo
 
 PNMPC = shutil.which("pnmpc") or str(Path(sys.executable).with_name("pnmpc"))
@@ -116,6 +125,27 @@ def test_in_realtime_the_start_script_gives_each_node_its_cpus_in_quotes_rcl_rea
         assert parse_cpu_list(node_overrides(name, args)["cpus"]) == {0, 1}
     plain = build_parser().parse_args(["--mode", "realtime", "--plant-cpu", "none"])
     assert not any("cpus" in a for a in _node_command(topo.PLANT, plain))
+
+
+def test_the_recorder_runs_under_sched_fifo_below_the_full_rate_loop_and_beside_the_planner_in_split_mode(
+    tmp_path: Path,
+) -> None:
+    """In split mode the planner's nodes run on the normal scheduler: a recorder under SCHED_FIFO
+    was above them and left the controller one plan in a 10 s run."""
+
+    def command(*argv: str) -> list[str]:
+        args = build_parser().parse_args([*argv, "--record", str(tmp_path / "bag")])
+        args.nodes, args.arm_names = list(topo.NODES), ("left", "right")
+        return recorder_command(args)
+
+    full_rate = command("--mode", "realtime")
+    at = full_rate.index("--realtime-priority")
+    assert full_rate[at + 1] == str(RECORDER_REALTIME_PRIORITY)
+    split = command("--mode", "realtime", "--servo")
+    assert "--realtime-priority" not in split
+    assert topo.PLAN.name in split
+    assert topo.COMMAND.name not in split
+    assert "--realtime-priority" not in command("--mode", "lockstep")
 
 
 STUCK_TEARDOWN = """

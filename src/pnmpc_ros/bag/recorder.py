@@ -28,6 +28,7 @@ from typing import Any, NamedTuple, cast
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.subscription import Subscription
 
 from ..argtypes import (
     add_dds_options,
@@ -48,6 +49,8 @@ EXCLUDED_BY_DEFAULT = ("/rosout", "/parameter_events")
 DISCOVERY_PERIOD_S = 0.1
 #: The reader queue: deep enough that a loaded writer thread never makes DDS drop a sample.
 READER_DEPTH = 1000
+#: At most this many messages taken in one callback, so that one busy topic cannot hold the others.
+DRAIN_MAX = 100
 
 
 class NewTopic(NamedTuple):
@@ -111,23 +114,32 @@ class Recorder(Node):
             self.queue.append(NewTopic(topic, type_name, offered))
             # rclpy calls a two-argument callback with the message info too, but its annotation
             # of create_subscription knows only the one-argument form.
-            callback = cast("Callable[[bytes], None]", self._on_message(topic))
-            self.create_subscription(msg_type, topic, callback, qos, raw=True)
+            subs: list[Subscription] = []
+            callback = cast("Callable[[bytes], None]", self._on_message(topic, msg_type, subs))
+            subs.append(self.create_subscription(msg_type, topic, callback, qos, raw=True))
             self.subscribed[topic] = type_name
 
-    def _on_message(self, topic: str) -> Callable[[bytes, dict[str, Any]], None]:
+    def _on_message(
+        self, topic: str, msg_type: type, subs: list[Subscription]
+    ) -> Callable[[bytes, dict[str, Any]], None]:
+        """The callback of one topic. It also takes every message already queued behind the one
+        the executor handed it: the executor's round per message (its wait set rebuilt over every
+        subscription) costs more than the take."""
         append = self.queue.append
 
+        def record(data: bytes, info: dict[str, Any]) -> None:
+            sequence = info.get("publication_sequence_number") or 0
+            append((topic, data, info["received_timestamp"], info["source_timestamp"], sequence))
+
         def on_message(data: bytes, info: dict[str, Any]) -> None:
-            append(
-                (
-                    topic,
-                    data,
-                    info["received_timestamp"],
-                    info["source_timestamp"],
-                    info.get("publication_sequence_number") or 0,
-                )
-            )
+            record(data, info)
+            handle = subs[0].handle
+            for _ in range(DRAIN_MAX):
+                with handle:
+                    taken = handle.take_message(msg_type, True)
+                if taken is None:
+                    return
+                record(*taken)
 
         return on_message
 

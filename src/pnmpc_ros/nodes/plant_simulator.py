@@ -549,7 +549,9 @@ class PlantLogic(SampleLogic):
         if self._next_tick == 0.0:
             self._next_tick = now
         missed = int((now - self._next_tick) // self.Ts)  # whole ticks gone by: the plant fell behind
-        if missed:
+        # Until sample 0 is out, a tick only asks whether the readers are there (graph queries,
+        # which can take longer than a tick at 1 kHz): there is no loop to fall behind yet.
+        if missed and self._sent_at >= 0:
             self.counts["overruns"] += missed
             self.counts["overrun_events"] += 1
             late_ms = 1e3 * (now - self._next_tick)

@@ -171,6 +171,25 @@ RECORDER_REALTIME_PRIORITY = 40
 SCRIPT_REALTIME_PRIORITY = 30
 
 
+def recorder_command(args: argparse.Namespace) -> list[str]:
+    """``pnmpc record`` as ``--record`` starts it. In full-rate realtime it runs under SCHED_FIFO
+    below the loop's nodes and above kinematics and tools. In split mode the planner's nodes run on
+    the normal scheduler (``split_realtime_priority`` 0), so a recorder under SCHED_FIFO would be
+    above them: it took their CPU, one plan in a 10 s run (docs/performance.md, Recording). There it
+    runs on the normal scheduler beside them."""
+    cmd = [
+        sys.executable,
+        "-m",
+        "pnmpc_ros.bag.recorder",
+        args.record,
+        "--topics",
+        *recorded_topics(args.nodes, args.arm_names, split=args.servo),
+    ]
+    if args.mode == "realtime" and not args.servo:
+        cmd += ["--realtime-priority", str(RECORDER_REALTIME_PRIORITY)]
+    return cmd
+
+
 def recorded_topics(
     nodes: Sequence[str], arm_names: tuple[str, ...] = ("left", "right"), *, split: bool = False
 ) -> list[str]:
@@ -314,17 +333,7 @@ class Suite:
             self._popen(name, _node_command(name, self.args), node=True)
 
     def start_recorder(self) -> None:
-        cmd = [
-            sys.executable,
-            "-m",
-            "pnmpc_ros.bag.recorder",
-            self.args.record,
-            "--topics",
-            *recorded_topics(self.args.nodes, self.args.arm_names, split=self.args.servo),
-        ]
-        if self.args.mode == "realtime":  # below the loop's nodes, above kinematics and tools
-            cmd += ["--realtime-priority", str(RECORDER_REALTIME_PRIORITY)]
-        self._popen(RECORDER, cmd, node=False)
+        self._popen(RECORDER, recorder_command(self.args), node=False)
 
     def newly_dead(self) -> list[tuple[str, int]]:
         """(name, exit status) of every process that has exited since the last call."""
