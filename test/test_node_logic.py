@@ -209,6 +209,25 @@ class StallingPublishers(FakePublishers):
         return Stalling()  # type: ignore[return-value]
 
 
+def _realtime_plant(
+    model: RobotModel,
+    pubs: FakePublishers,
+    clock: FakeClock,
+    *,
+    servo: bool,
+    ready: Callable[[], bool] = lambda: True,
+) -> PlantLogic:
+    """A realtime plant on the fake clock; in split mode (``servo``) with the shipped controller's servo."""
+    split = None
+    if servo:
+        settings = load_controller_settings(CONFIG / "controller.yaml")
+        reference = make_reference(settings.reference, model.layout, initial_task_pose(model))
+        split = Servo(model, settings, reference)
+    return PlantLogic(
+        model.layout, _plant(model), TS, "realtime", PlantLoopSettings(), pubs, ready=ready, now=clock, servo=split
+    )
+
+
 @pytest.mark.parametrize("servo", [False, True])
 @pytest.mark.parametrize("stalls", [None, topo.JOINT_STATES.name], ids=["first send", "sample 0 /joint_states"])
 def test_in_realtime_a_stall_in_the_first_sends_up_to_sample_0_is_off_the_tick_grid(
@@ -220,18 +239,7 @@ def test_in_realtime_a_stall_in_the_first_sends_up_to_sample_0_is_off_the_tick_g
     overrun."""
     clock = FakeClock()
     pubs = StallingPublishers(clock, 0.33, stalls)
-    settings = load_controller_settings(CONFIG / "controller.yaml")
-    reference = make_reference(settings.reference, model.layout, initial_task_pose(model))
-    plant = PlantLogic(
-        model.layout,
-        _plant(model),
-        TS,
-        "realtime",
-        PlantLoopSettings(),
-        pubs,
-        now=clock,
-        servo=Servo(model, settings, reference) if servo else None,
-    )
+    plant = _realtime_plant(model, pubs, clock, servo=servo)
     plant.poll()
     assert len(pubs.sent[topo.CLOCK_TOPIC.name]) == 2  # the warm-up, then sample 0's
     assert pubs.stamps(topo.JOINT_STATES) == [0]
@@ -249,19 +257,7 @@ def test_in_realtime_the_plant_counts_no_overrun_while_it_waits_for_its_readers(
     clock = FakeClock()
     pubs = FakePublishers()
     there = {"readers": False}
-    settings = load_controller_settings(CONFIG / "controller.yaml")
-    reference = make_reference(settings.reference, model.layout, initial_task_pose(model))
-    plant = PlantLogic(
-        model.layout,
-        _plant(model),
-        TS,
-        "realtime",
-        PlantLoopSettings(),
-        pubs,
-        ready=lambda: there["readers"],
-        now=clock,
-        servo=Servo(model, settings, reference) if servo else None,
-    )
+    plant = _realtime_plant(model, pubs, clock, servo=servo, ready=lambda: there["readers"])
     for _ in range(4):
         plant.poll()
         clock.t += 3.5 * TS  # each check took three and a half ticks
