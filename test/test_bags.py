@@ -381,21 +381,23 @@ def test_the_recorder_takes_a_topics_backlog_in_one_callback_not_one_executor_ro
 ) -> None:
     """Behind its publishers (a recorder on the normal scheduler beside a busy planner), the
     recorder takes what is queued on a topic in the callback of its first message: 250 messages in
-    five executor rounds, in order. One per round, its executor's rounds cost more than the
+    a few executor rounds, in order. One per round, its executor's rounds cost more than the
     messages, and the bag of a split-mode run held a quarter of them."""
     import json
 
     p = procs.run(
-        [sys.executable, HELPERS / "recorder_backlog.py", tmp_path / "bag", "250", "5"],
+        [sys.executable, HELPERS / "recorder_backlog.py", tmp_path / "bag", "250", "100"],
         env=ros_env(domain(14)),
         timeout=120,
     )
     assert p.returncode == 0, p.stderr
     got = json.loads(p.stdout.strip().splitlines()[-1])
     assert got["count"] == 250
+    assert got["rounds"] <= 10  # 100 a callback, and the discovery timer's rounds
     assert got["positions"] == [float(i) for i in range(250)]
 
 
+@pytest.mark.dds
 def test_record_refuses_to_overwrite_a_bag_or_to_write_where_it_cannot(procs: Procs, tmp_path) -> None:
     existing = _small_bag(tmp_path / "bag")
     before = {p.name: p.read_bytes() for p in existing.iterdir()}

@@ -1,5 +1,6 @@
-"""A recorder in this process, a backlog of messages queued for it, and a fixed number of
-executor rounds: prints how many of the messages the bag holds, and their positions in order."""
+"""A recorder in this process and a backlog of messages queued for it: executor rounds until the
+bag holds them all (at most ROUNDS). Prints how many it holds, the rounds it took, and the
+messages' positions in the bag's order. Usage: recorder_backlog.py BAG N ROUNDS"""
 
 from __future__ import annotations
 
@@ -31,11 +32,12 @@ time.sleep(0.5)  # matched both ways
 for i in range(n):
     pub.publish(JointState(position=[float(i)]))
 time.sleep(1.0)  # every message in the recorder's reader queue, none taken yet
-for _ in range(rounds):
+taken = 0
+while taken < rounds and rec.writer.counts.get("/backlog", 0) < n:  # until the bag has them all
     executor.spin_once(timeout_sec=0.05)
+    taken += 1
+    time.sleep(0.02)  # the writer thread adds what was queued every 5 ms
 counts = rec.stop()
-
-
 positions = [deserialize_message(m.data, JointState).position[0] for m in BagReader(bag).messages()]
-print(json.dumps({"count": counts.get("/backlog", 0), "positions": positions}))
+print(json.dumps({"count": counts.get("/backlog", 0), "rounds": taken, "positions": positions}))
 rclpy.shutdown()
