@@ -24,7 +24,7 @@ from pnmpc_core.servo import Servo
 from pnmpc_ros.nodes.base import RESEND_S
 from pnmpc_ros.nodes.kinematics import KinematicsLogic
 from pnmpc_ros.nodes.parameters import CONTROLLER, ParameterError, weights_and_gains
-from pnmpc_ros.nodes.plant_simulator import PlantLogic, PlantLoopSettings
+from pnmpc_ros.nodes.plant_simulator import READY_CHECK_S, PlantLogic, PlantLoopSettings
 from pnmpc_ros.nodes.pnmpc_controller import ControllerLogic, controller_settings
 from pnmpc_ros.nodes.process_model import ProcessModelLogic
 from pnmpc_ros.nodes.reference_generator import ReferenceLogic
@@ -251,18 +251,33 @@ def test_in_realtime_a_stall_in_the_first_sends_up_to_sample_0_is_off_the_tick_g
 
 
 @pytest.mark.parametrize("servo", [False, True])
-def test_in_realtime_the_plant_counts_no_overrun_while_it_waits_for_its_readers(model: RobotModel, servo: bool) -> None:
-    """Before sample 0 a tick only checks for the readers, and a check that takes ticks (graph
-    queries at 1 kHz) is no missed tick: the miss rate counts the loop's ticks only."""
+def test_in_realtime_the_plant_waiting_for_its_readers_sleeps_between_checks_and_counts_no_overrun(
+    model: RobotModel, servo: bool
+) -> None:
+    """Before sample 0 a tick only checks for the readers. A check that takes ticks (graph queries
+    at 1 kHz) is no missed tick, and the next comes READY_CHECK_S later, not at once: a spin loop
+    that never sleeps, under SCHED_FIFO on a CPU of its own, starves the DDS threads that would
+    discover the readers."""
     clock = FakeClock()
     pubs = FakePublishers()
+    checks = []
     there = {"readers": False}
-    plant = _realtime_plant(model, pubs, clock, servo=servo, ready=lambda: there["readers"])
-    for _ in range(4):
+
+    def ready() -> bool:
+        checks.append(clock.t)
+        clock.t += 3.5 * TS  # each check takes three and a half ticks
+        return there["readers"]
+
+    plant = _realtime_plant(model, pubs, clock, servo=servo, ready=ready)
+    t0 = clock.t
+    while clock.t - t0 < 0.1:
         plant.poll()
-        clock.t += 3.5 * TS  # each check took three and a half ticks
+        clock.t += min(plant.spin_timeout(), TS / 10)  # the spin loop's wait, woken early too
     assert pubs.stamps(topo.JOINT_STATES) == []
+    assert 0.1 / (READY_CHECK_S + 3.5 * TS) - 1 <= len(checks) <= 0.1 / READY_CHECK_S + 1
+    assert min(np.diff(checks)) >= READY_CHECK_S - 1e-9
     there["readers"] = True
+    clock.t += READY_CHECK_S  # the next check is due
     plant.poll()
     assert pubs.stamps(topo.JOINT_STATES) == [0]
     assert (plant.counts["overruns"], plant.counts["overrun_events"]) == (0, 0)

@@ -50,6 +50,9 @@ from .base import (
 )
 from .parameters import names
 
+#: Realtime, before sample 0: how often the plant asks whether its readers are there.
+READY_CHECK_S = 0.01
+
 
 @dataclass(frozen=True)
 class PlantLoopSettings:
@@ -548,10 +551,17 @@ class PlantLogic(SampleLogic):
             return
         if self._next_tick == 0.0:
             self._next_tick = now
+        if self._sent_at < 0:
+            # Until sample 0 is out, a tick only asks whether the readers are there: graph queries,
+            # which can take longer than a 1 ms tick. Asked at the tick rate, the spin loop would
+            # never sleep, and under SCHED_FIFO on a CPU of its own it would starve its own DDS
+            # threads (same priority, no time slicing), which discover those readers. There is no
+            # loop to fall behind yet, so nothing is counted missed either.
+            self._next_tick = now + READY_CHECK_S
+            self._tick(now)
+            return
         missed = int((now - self._next_tick) // self.Ts)  # whole ticks gone by: the plant fell behind
-        # Until sample 0 is out, a tick only asks whether the readers are there (graph queries,
-        # which can take longer than a tick at 1 kHz): there is no loop to fall behind yet.
-        if missed and self._sent_at >= 0:
+        if missed:
             self.counts["overruns"] += missed
             self.counts["overrun_events"] += 1
             late_ms = 1e3 * (now - self._next_tick)
