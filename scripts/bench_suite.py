@@ -27,7 +27,6 @@ import argparse
 import contextlib
 import json
 import os
-import re
 import subprocess
 import sys
 import tempfile
@@ -39,6 +38,7 @@ import yaml
 from bench_machine import describe
 from pnmpc_core.description import default_config_dir
 from pnmpc_ros.argtypes import domain_block_error
+from pnmpc_ros.bag.completeness import completeness
 from pnmpc_ros.errors import SuiteError
 from pnmpc_ros.ros_env import ensure_ros_environment
 from pnmpc_ros.start.script import pinning
@@ -181,6 +181,7 @@ def run(
             params[node]["ros__parameters"]["split_realtime_priority"] = -1
     params_path = tmp / f"suite_{mode}_{'split_' if servo else ''}{int(1 / sample_time)}.yaml"
     params_path.write_text(yaml.safe_dump(params))
+    bag = tmp / f"bag_{domain}"
     start = [
         sys.executable,
         "-m",
@@ -198,14 +199,11 @@ def run(
         *(["--servo"] if servo else []),
         "--plant-cpu",
         plant_cpu,
-        *(["--record", str(tmp / f"bag_{domain}")] if record else []),
+        *(["--record", str(bag)] if record else []),
     ]
     pinned = pinning(plant_cpu, os.sched_getaffinity(0), split=servo) if mode == "realtime" else None
     listener = plant_diagnostics(domain, seconds, mode, None if pinned is None else pinned[1])
-    # Recorded, the start script's stderr goes to a file: its last lines say how much the bag holds.
-    err_path = tmp / f"start_{domain}.err"
-    with err_path.open("w") if record else contextlib.nullcontext() as err:
-        suite = subprocess.Popen(start, stdout=subprocess.PIPE, stderr=err, text=True)
+    suite = subprocess.Popen(start, stdout=subprocess.PIPE, text=True)
     wait_until_up(suite, listener)
     wall0 = time.monotonic()
     time.sleep(min(2.0, seconds / 4))  # CPU over the middle of the run, once the loop is going
@@ -224,18 +222,10 @@ def run(
     diag["cpu_ms_per_sample"] = {k: 1e3 * (cpu1[k] - cpu0.get(k, 0.0)) / ((c1 - c0) / sample_time) for k in cpu1}
     suite.send_signal(2)
     try:
-        suite.communicate(timeout=60)
-        if record:  # the start script's own check of the bag against the nodes' publication counts
-            text = err_path.read_text()
-            sys.stderr.write(text)
-            found = re.search(r"the bag (holds all ([\d,]+)|lacks ([\d,]+) of the ([\d,]+)) messages", text)
-            if found is None:
-                diag["bag"] = "no completeness line"
-            elif found[2]:
-                diag["bag"] = f"{found[2]} of {found[2]}"
-            else:
-                held = int(found[4].replace(",", "")) - int(found[3].replace(",", ""))
-                diag["bag"] = f"{held:,} of {found[4]}"
+        suite.wait(timeout=60)
+        if record:  # from the nodes' last reports in the bag, as `pnmpc start --record` checks it
+            rows = completeness(bag)
+            diag["bag"] = f"{sum(r.recorded for r in rows):,} of {sum(r.published for r in rows):,}"
     except subprocess.TimeoutExpired:  # a starved start script: it and its nodes are killed
         print(f"the start script did not stop within 60 s ({mode}); killed with its nodes", file=sys.stderr)
         children = Path(f"/proc/{suite.pid}/task/{suite.pid}/children").read_text().split()

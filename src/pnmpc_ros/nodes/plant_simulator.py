@@ -549,8 +549,6 @@ class PlantLogic(SampleLogic):
         now = self.now()
         if now < self._next_tick:
             return
-        if self._next_tick == 0.0:
-            self._next_tick = now
         if self._sent_at < 0:
             # Until sample 0 is out, a tick only asks whether the readers are there: graph queries,
             # which can take longer than a 1 ms tick. Asked at the tick rate, the spin loop would
