@@ -292,6 +292,19 @@ def test_samples_a_recording_lost_whole_are_counted_from_the_gaps_in_its_grid() 
     assert missing_samples(t[:2]) == 0  # too short to have a grid
 
 
+def test_a_safe_entry_is_found_when_a_housekeeping_report_shares_its_sample_time() -> None:
+    """The node's housekeeping timer can report (not safe) at the very stamp at which the
+    watchdog's tick then enters SAFE: the entry is at that stamp, not at the next report."""
+    ns0, step = 10_000_000_000, 10_000_000
+
+    def report(ns: int, safe: bool) -> tuple[int, int, Any]:
+        return ns, ns, m.diagnostics_msg(ns, topo.PLANT, 2 if safe else 0, "", [("safe", safe)])
+
+    recorded = [report(ns0, False), report(ns0 + step, False), report(ns0 + step, True)]
+    recorded += [report(ns0 + 101 * step, True), report(ns0 + 102 * step, False), report(ns0 + 103 * step, True)]
+    assert _safe_entries(recorded) == [ns0 + step, ns0 + 103 * step]
+
+
 # ---- liveness over DDS: hung and dead nodes -----------------------------------------------------
 
 
@@ -307,21 +320,48 @@ STAY_S = 1.5
 RATE = f"{1 / REALTIME_TEST_TS_S:.0f} Hz"
 
 
-def _bag_samples(bag: Path) -> dict[str, dict[int, tuple[int, Any]]]:
-    """Per topic, the recorded messages by header stamp (the first of each) with their log time
-    (the recorder's wall clock, ns): the bag read by rosbags, each message decoded by rclpy."""
+def _bag_messages(bag: Path) -> dict[str, list[tuple[int, int, Any]]]:
+    """Per topic, every recorded message with a header, in the bag's order: (header stamp, log
+    time (the recorder's wall clock, ns), message). The bag read by rosbags, each message decoded
+    by rclpy."""
     from rclpy.serialization import deserialize_message
     from rosbags.rosbag2 import Reader
 
     from pnmpc_ros.bag.types import message_class
 
-    out: dict[str, dict[int, tuple[int, Any]]] = {}
+    out: dict[str, list[tuple[int, int, Any]]] = {}
     with Reader(bag) as reader:
         for conn, log_ns, raw in reader.messages():
             msg = deserialize_message(bytes(raw), message_class(conn.msgtype))
             if hasattr(msg, "header"):
-                out.setdefault(conn.topic, {}).setdefault(m.from_stamp(msg.header.stamp), (log_ns, msg))
+                out.setdefault(conn.topic, []).append((m.from_stamp(msg.header.stamp), log_ns, msg))
     return out
+
+
+def _first_per_stamp(messages: dict[str, list[tuple[int, int, Any]]]) -> dict[str, dict[int, tuple[int, Any]]]:
+    """Per topic, the recorded messages by header stamp (the first of each) with their log time."""
+    out: dict[str, dict[int, tuple[int, Any]]] = {}
+    for topic, msgs in messages.items():
+        for ns, log_ns, msg in msgs:
+            out.setdefault(topic, {}).setdefault(ns, (log_ns, msg))
+    return out
+
+
+def _safe_entries(diagnostics: list[tuple[int, int, Any]]) -> list[int]:
+    """The stamps at which /plant/diagnostics turns to safe, over every message in stamp order.
+
+    Not one message per stamp: the node's 1 s housekeeping timer and the watchdog's entry into
+    SAFE can publish at the same sample time, the first still saying not safe. Keeping only that
+    one lost the entry, which was then seen at the next housekeeping, 1 s late (a CI run's 103
+    periods after the last command).
+    """
+    entries, was_safe = [], False
+    for ns, _, msg in sorted(diagnostics, key=lambda x: x[0]):  # stable: publish order within a stamp
+        safe = {kv.key: kv.value for kv in msg.status[0].values}.get("safe") == "True"
+        if safe and not was_safe:
+            entries.append(ns)
+        was_safe = safe
+    return entries
 
 
 @dataclass
@@ -337,16 +377,11 @@ class SafeRecord:
 def _safe_record(model: RobotModel, bag: Path) -> SafeRecord:
     from pnmpc_core.model import kinetic_energy
 
-    samples = _bag_samples(bag)
+    messages = _bag_messages(bag)
+    samples = _first_per_stamp(messages)
     commands = samples[topo.COMMAND.name]
     last = max(commands)
-    entries, was_safe = [], False
-    for ns in sorted(samples.get(topo.PLANT_DIAGNOSTICS.name, {})):
-        st = samples[topo.PLANT_DIAGNOSTICS.name][ns][1].status[0]
-        safe = {kv.key: kv.value for kv in st.values}.get("safe") == "True"
-        if safe and not was_safe:
-            entries.append(ns)
-        was_safe = safe
+    entries = _safe_entries(messages.get(topo.PLANT_DIAGNOSTICS.name, []))
     js, odom = samples.get(topo.JOINT_STATES.name, {}), samples.get(topo.BASE_ODOM.name, {})
     after = [ns for ns in entries if ns > last]
     ws = model.create_workspace()
