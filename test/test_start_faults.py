@@ -39,6 +39,7 @@ pytestmark = pytest.mark.faults
 
 PNMPC = shutil.which("pnmpc") or str(Path(sys.executable).with_name("pnmpc"))
 BAD_PUB = Path(__file__).parent / "helpers" / "bad_pub.py"
+STALLED_START = Path(__file__).parent / "helpers" / "stalled_start.py"
 #: What a bounded wait allows beyond the figure it checks: a loaded 2-core machine (other test
 #: runs, five Python nodes of the suite) may delay any process by a second or more.
 SLACK_S = 3.0
@@ -636,6 +637,60 @@ def test_the_nodes_end_when_their_start_script_is_killed(procs: Procs) -> None:
     after = time.monotonic() - t0
     assert gone, _nodes(procs)
     _report(f"SIGKILL of the start script: its {len(topo.NODES)} nodes gone {after:.2f} s after it")
+
+
+#: The stall limit the watchdog tests give the script (script.STALL_S is 20 s).
+TEST_STALL_S = 4.0
+
+
+def _stalled_start(procs: Procs, *own: str) -> Proc:
+    """A start script (the kinematics node alone) with the stall limit TEST_STALL_S; ``own``:
+    stalled_start.py's options."""
+    args = ("--domain-id", str(my_domain(1)), "--localhost-only", "--nodes", topo.KINEMATICS, "--duration", "0")
+    return procs.start([sys.executable, STALLED_START, str(TEST_STALL_S), *own, "--", *args, "--quiet"])
+
+
+def _state(pid: int) -> str:
+    """The process's state letter in /proc (R, S, T for stopped, ...)."""
+    stat = Path(f"/proc/{pid}/stat").read_text()
+    return stat[stat.rindex(")") + 2]
+
+
+@pytest.mark.dds
+def test_a_start_script_whose_main_thread_hangs_ends_with_every_threads_stack_and_its_nodes_end(
+    procs: Procs,
+) -> None:
+    """A call into rclpy that never returns holds the GIL, so no Python watchdog could run:
+    faulthandler's can, and ends the script; the lifeline ends its nodes."""
+    suite = _stalled_start(procs, "--hang")
+    suite.wait_line("nodes up", 90)
+    t0 = time.monotonic()
+    code = suite.wait(timeout=TEST_STALL_S + 1.0 + SLACK_S)  # armed at most a second before the hang
+    after = time.monotonic() - t0
+    assert code == 1, suite.stderr
+    assert f"Timeout (0:00:{TEST_STALL_S:02.0f})!" in suite.stderr, suite.stderr
+    assert "hanging_poll" in suite.stderr, suite.stderr  # the stack names where it hung
+    assert wait_until(lambda: procs.tagged() == [], ORPHAN_BOUND_S + SLACK_S), procs.tagged()
+    _report(
+        f"a start script hung in its watch: ended {after:.2f} s after the hang (limit {TEST_STALL_S:g} s), "
+        "every thread's stack on stderr, its node gone"
+    )
+
+
+@pytest.mark.dds
+def test_a_start_script_stopped_by_ctrl_z_beyond_its_stall_limit_is_not_taken_for_hung(procs: Procs) -> None:
+    suite = _stalled_start(procs)
+    suite.wait_line("nodes up", 90)
+    suite.send_signal(signal.SIGTSTP)
+    assert wait_until(lambda: _state(suite.pid) == "T", 10), _state(suite.pid)
+    time.sleep(TEST_STALL_S + 2.0)
+    assert suite.poll() is None, suite.stderr
+    assert _state(suite.pid) == "T", suite.stderr  # still stopped
+    suite.send_signal(signal.SIGCONT)
+    time.sleep(2.0)
+    assert suite.poll() is None, suite.stderr
+    assert "Timeout" not in suite.stderr, suite.stderr
+    assert suite.interrupt(timeout=30) == 0, suite.stderr
 
 
 @pytest.mark.dds

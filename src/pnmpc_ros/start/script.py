@@ -61,6 +61,11 @@ ON_FAULT = ("stop", "stay")
 #: context) takes well under a second. Twice a CI run hung there for 300 s after the nodes had
 #: stopped: past this the script dumps every thread's stack on stderr and exits 1, not never.
 TEARDOWN_S = 20.0
+#: How long the script's main thread may go without a round of its watch (or, stopping, without
+#: finishing the stop) before it is taken for hung: a call into rclpy that never returns, as once
+#: in CI a script took no Ctrl-C for 30 s with nothing on stderr. Well above any wait of its own
+#: (the stop: STOP_GRACE_S, then RECORDER_GRACE_S for the recorder).
+STALL_S = 20.0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -432,14 +437,65 @@ class Stop:
         return self.event.wait(seconds)
 
 
+class Watchdog:
+    """Ends the script, with every thread's stack on stderr, when its main thread hangs.
+
+    faulthandler's timer thread needs no GIL, so it fires even when the main thread holds the
+    GIL inside a call into rclpy or DDS that never returns, where no Python watchdog could run.
+    Its nodes then end too (pnmpc_ros.lifeline). Ctrl-Z (SIGTSTP) disarms it while the script is
+    stopped, so that a job resumed with ``fg`` is not taken for a hung one.
+    """
+
+    def __init__(self, stall_s: float) -> None:
+        self.stall_s = stall_s
+        self._armed_at = -1.0
+        self._old_tstp: Callable[[int, FrameType | None], object] | int | None = None
+
+    def __enter__(self) -> Watchdog:
+        with contextlib.suppress(ValueError):  # not the main thread: no job control here
+            self._old_tstp = signal.signal(signal.SIGTSTP, self._on_tstp)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.cancel()
+        if self._old_tstp is not None:
+            signal.signal(signal.SIGTSTP, self._old_tstp)
+
+    def beat(self) -> None:
+        """The main thread made progress: the stall counts from now (re-armed at most once a
+        second, as each arming starts a thread)."""
+        now = time.monotonic()
+        if now - self._armed_at >= 1.0:
+            self.arm(self.stall_s)
+
+    def arm(self, seconds: float) -> None:
+        with contextlib.suppress(ValueError, OSError):  # a stderr with no file (a test's capture)
+            faulthandler.dump_traceback_later(seconds, exit=True)
+            self._armed_at = time.monotonic()
+
+    def cancel(self) -> None:
+        faulthandler.cancel_dump_traceback_later()
+        self._armed_at = -1.0
+
+    def _on_tstp(self, _signum: int, _frame: FrameType | None) -> None:
+        armed = self._armed_at >= 0
+        self.cancel()
+        os.kill(os.getpid(), signal.SIGSTOP)  # as SIGTSTP's default would; not discarded in an orphaned group
+        if armed:  # continued (SIGCONT): the stall counts from now
+            self.arm(self.stall_s)
+
+
 class Run:
     """The script's loop over a started suite: deaths, refusals and the liveness watch."""
 
-    def __init__(self, args: argparse.Namespace, suite: Suite, monitor: Monitor, stop: Stop) -> None:
+    def __init__(
+        self, args: argparse.Namespace, suite: Suite, monitor: Monitor, stop: Stop, watchdog: Watchdog
+    ) -> None:
         self.args = args
         self.suite = suite
         self.monitor = monitor
         self.stop = stop
+        self.watchdog = watchdog
         self.faults = 0
         self.tty = sys.stdout.isatty() and not args.quiet
         self.up = False  # every node started here is up: the run is under way
@@ -451,6 +507,7 @@ class Run:
     def poll(self) -> int | None:
         """Look at the processes and the liveness watch once: the exit status to end the run
         with (2 a refusal to start, 1 a fault and --on-fault stop), or None to go on."""
+        self.watchdog.beat()
         stay = self.args.on_fault == "stay"
         then = "staying up (--on-fault stay)" if stay else "stopping the rest"
         dead = self.suite.newly_dead()
@@ -505,12 +562,13 @@ class Run:
         return None
 
 
-def _busy(monitor: Monitor, names: set[str], stop: Stop) -> list[str]:
+def _busy(monitor: Monitor, names: set[str], stop: Stop, watchdog: Watchdog) -> list[str]:
     """Nodes named as one of ``names`` already in the graph, looked for during :data:`DISCOVERY_S`
     (or, once one is seen, :data:`DISCOVERY_MORE_S` more)."""
     deadline = time.monotonic() + DISCOVERY_S
     busy: list[str] = []
     while time.monotonic() < deadline and not stop.sleep(0.05):
+        watchdog.beat()
         found = sorted(names & set(monitor.get_node_names()))
         if found and not busy:
             deadline = min(deadline, time.monotonic() + DISCOVERY_MORE_S)
@@ -598,12 +656,18 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 2
     apply_dds_options(args)
     ensure_ros_environment()
-    with Stop() as stop:
-        return _run(args, out, run_model, arm, variant, stop)
+    with Stop() as stop, Watchdog(STALL_S) as watchdog:
+        return _run(args, out, run_model, arm, variant, stop, watchdog)
 
 
 def _run(
-    args: argparse.Namespace, out: Path | None, run_model: RobotModel | None, arm: str, variant: str | None, stop: Stop
+    args: argparse.Namespace,
+    out: Path | None,
+    run_model: RobotModel | None,
+    arm: str,
+    variant: str | None,
+    stop: Stop,
+    watchdog: Watchdog,
 ) -> int:
     import rclpy
     from rclpy.experimental import EventsExecutor
@@ -642,12 +706,12 @@ def _run(
     spinner = threading.Thread(target=spin, daemon=True)
     spinner.start()
     domain = os.environ.get("ROS_DOMAIN_ID", "0")
-    run = Run(args, suite, monitor, stop)
+    run = Run(args, suite, monitor, stop, watchdog)
     code = 0
     clean = False
     try:
         names = set(args.nodes) | ({topo.RECORDER} if args.record else set())
-        busy = [] if args.force else _busy(monitor, names, stop)
+        busy = [] if args.force else _busy(monitor, names, stop, watchdog)
         if busy:
             print(
                 f"pnmpc start: error: {', '.join(busy)} already running on ROS domain {domain} (another suite?); "
@@ -661,10 +725,12 @@ def _run(
         if clean and run.faults:
             code = 1  # --on-fault stay: up to the end, but not a clean run
     finally:
+        watchdog.arm(watchdog.stall_s)  # the stop, bounded by its own graces
         if clean:  # the start scripts on other hosts are told, before the nodes leave
             monitor.announce_stopping(suite.running())
         # After a fault the rest get half a second: the whole reaction must fit in one.
         suite.stop(STOP_GRACE_S if clean or code == 2 else DEATH_GRACE_S)
+        watchdog.cancel()  # what follows reads the bag and writes --out: files, not DDS, and no bound
         rec_code = suite.exit_status(RECORDER)
         if rec_code not in (None, 0) and code == 0:  # e.g. it could not write the bag's summary
             print(f"pnmpc start: error: the recorder of {args.record} ended with exit {rec_code}", file=sys.stderr)
